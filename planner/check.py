@@ -12,6 +12,9 @@ the worst sample of the first failing check:
   second difference over ``dt**2``. These are what the controller really executes, and for a
   smooth trajectory they are averages of ``qd`` and ``qdd`` (never above their maxima), so a
   file whose velocity columns disagree with its positions is refused too;
+* the safety page's limits when the plan set them (:mod:`planner.safety_check`: TCP, flange
+  and elbow speed from forward kinematics of the joint samples, and the stopping bound), from
+  the velocity columns and from the positions' finite differences;
 * that the trajectory ends at rest (:func:`check_ends_at_rest`): a controller holds the last
   setpoint, so a trajectory cut while moving would stop the arm dead in one period.
 
@@ -31,6 +34,8 @@ from .controllers import PERIOD_TOLERANCE_S
 from .errors import InfeasibleTrajectoryError
 from .limits import Limits
 from .robot import RobotModel
+from .safety import SafetyLimits
+from .safety_check import check_safety
 from .trajectory import Trajectory
 
 FloatArray = NDArray[np.float64]
@@ -123,6 +128,9 @@ class JointLimits:
         velocity_rad_s: (6,) rad/s. acceleration_rad_s2: (6,) rad/s^2.
         position_min_rad, position_max_rad: (6,) rad, the robot's joint range.
         source: where they came from (``"sidecar"`` or ``"ur5 robot"``), shown in messages.
+        safety: the plan's safety-page limits, or None (none set, or a bare CSV).
+        arm: the arm the safety limits are checked on (calibrated table and TCP, as planned);
+            required with ``safety``.
     """
 
     velocity_rad_s: FloatArray
@@ -130,6 +138,8 @@ class JointLimits:
     position_min_rad: FloatArray
     position_max_rad: FloatArray
     source: str
+    safety: SafetyLimits | None = None
+    arm: RobotModel | None = None
 
     def __post_init__(self) -> None:
         for name in ("velocity_rad_s", "acceleration_rad_s2", "position_min_rad",
@@ -142,10 +152,17 @@ class JointLimits:
             raise ValueError("joint velocity and acceleration limits must be positive")
         if np.any(self.position_min_rad >= self.position_max_rad):
             raise ValueError("position_min_rad must be below position_max_rad")
+        if self.safety is not None and self.arm is None:
+            raise ValueError("JointLimits with safety limits need the arm to check them on")
 
     @classmethod
-    def for_robot(cls, robot: RobotModel, limits: Limits | None = None) -> JointLimits:
+    def for_robot(
+        cls, robot: RobotModel, limits: Limits | None = None, *, arm: RobotModel | None = None
+    ) -> JointLimits:
         """The planner's ``limits`` within ``robot``'s joint range, or the robot's own.
+
+        ``arm`` is the arm as planned (calibrated table, TCP; default ``robot``), on which
+        the safety limits of ``limits`` are checked.
 
         Raises:
             JointMaximumExceeded: ``limits`` ask for more joint speed or acceleration than the
@@ -160,7 +177,8 @@ class JointLimits:
                                  velocity_key="joint_velocity_rad_s",
                                  acceleration_key="joint_acceleration_rad_s2")  # fmt: skip
         return cls(limits.joint_velocity_rad_s, limits.joint_acceleration_rad_s2,
-                   robot.joint_min, robot.joint_max, "sidecar")  # fmt: skip
+                   robot.joint_min, robot.joint_max, "sidecar", limits.safety,
+                   arm or robot)  # fmt: skip
 
 
 def _worst(values: FloatArray, limit: FloatArray) -> tuple[int, int] | None:
@@ -241,4 +259,7 @@ def check_trajectory(
                                      limit=float(limit[j]), sample=k + shift,
                                      time_s=float(traj.t_s[k + shift]), unit=unit,
                                      source=limits.source)  # fmt: skip
+    if limits.safety is not None and limits.arm is not None:
+        check_safety(traj.q_rad, traj.qd_rad_s, traj.t_s, period, limits.arm, limits.safety,
+                     limits.acceleration_rad_s2, LIMIT_TOLERANCE)  # fmt: skip
     check_ends_at_rest(traj, limits)

@@ -23,6 +23,7 @@ from .bspline import basis_matrix, derivative_control_points
 from .kinematics import jacobian, jacobian_dot
 from .limits import Limits
 from .path import REGULAR_CONFIGURATION_RAD, PathProblem, PathSamples
+from .safety import elbow_position_velocity, stopping_speed_limit_rad_s
 
 FloatArray = NDArray[np.float64]
 
@@ -36,9 +37,14 @@ POWERS: dict[str, int] = {
     "joint_acceleration": 2,
     "cartesian_jerk": 3,
     "joint_jerk": 3,
+    # the safety page's limits (planner.safety), linear in the joint rates
+    "tcp_speed": 1,
+    "elbow_speed": 1,
+    "stopping_time": 1,
 }
 #: Constraints that only exist when the limits set them.
-OPTIONAL: tuple[str, ...] = ("cartesian_jerk", "joint_jerk")
+OPTIONAL: tuple[str, ...] = ("cartesian_jerk", "joint_jerk", "tcp_speed", "elbow_speed",
+                             "stopping_time")  # fmt: skip
 MODES: tuple[str, ...] = ("exact", "hull")
 
 
@@ -140,7 +146,49 @@ def _unit_ratios(
     else:
         _hull(problem, samples, limits, values, where, put)
     _jerk(problem, samples, limits, mode, values, where, put)
+    _safety(problem, samples, limits, mode, values, where, put)
     return UnitRatios(values, where, samples.valid)
+
+
+def _safety(problem, samples, limits, mode, values, where, put) -> None:  # type: ignore[no-untyped-def]
+    """Safety-page ratios when limited (:mod:`planner.safety`), sampled in both modes; ``hull``
+    also bounds the TCP speed by the norms of the position derivative's control points (the
+    norm is convex, so it peaks at a control point of the hull) and the stopping time by the
+    hull bound of the joint velocity."""
+    safety = limits.safety
+    if safety is None:
+        return
+    if safety.tcp_speed_m_s is not None:
+        v_tcp = samples.pose_d[..., :3]
+        speeds = [np.linalg.norm(v_tcp, axis=-1), np.linalg.norm(v_tcp, axis=-1)]
+        if problem.robot.has_tcp:  # the flange origin: v_tcp + w x (p_flange - p_tcp)
+            e, _ = problem.twist_maps(samples.pose, samples.pose_d)
+            w = np.einsum("...ij,...j->...i", e, samples.pose_d[..., 3:])
+            rot = problem.flange_transforms(samples.pose)[..., :3, :3]  # the TCP's orientation
+            tcp = problem.robot.tcp_in_flange
+            arm = rot @ (-tcp[:3, :3].T @ tcp[:3, 3])
+            speeds[1] = np.linalg.norm(v_tcp + np.cross(w, arm), axis=-1)
+        put("tcp_speed", np.stack(speeds, axis=-1) / safety.tcp_speed_m_s)
+        if mode == "hull":
+            d1 = derivative_control_points(samples.knots, samples.control_points, problem.degree, 1)
+            bound = np.max(np.linalg.norm(d1[..., :3], axis=-1), axis=1) / safety.tcp_speed_m_s
+            values["tcp_speed"][:, 0] = np.maximum(values["tcp_speed"][:, 0], bound)
+    if safety.elbow_speed_m_s is not None:
+        robot = problem.robot
+        q = np.where(np.isnan(samples.q), REGULAR_CONFIGURATION_RAD, samples.q)
+        _, v = elbow_position_velocity(robot.d, robot.a, robot.alpha, robot.theta_offset, q,
+                                       samples.q_d)  # fmt: skip
+        speed = np.where(np.isnan(samples.q[..., 0]), np.inf, np.linalg.norm(v, axis=-1))
+        put("elbow_speed", speed[..., None] / safety.elbow_speed_m_s)
+    if safety.stopping_time_s is not None:
+        vmax = stopping_speed_limit_rad_s(limits.joint_acceleration_rad_s2, safety.stopping_time_s)
+        put("stopping_time", np.abs(samples.q_d) / vmax)
+        if mode == "hull":  # the hull bound of |q'| (the joint_velocity ratio times its limit)
+            bound = values["joint_velocity"] * limits.joint_velocity_rad_s / vmax
+            better = bound > values["stopping_time"]
+            values["stopping_time"] = np.where(better, bound, values["stopping_time"])
+            where["stopping_time"] = np.where(better, where["joint_velocity"],
+                                              where["stopping_time"])  # fmt: skip
 
 
 def _jerk(problem, samples, limits, mode, values, where, put) -> None:  # type: ignore[no-untyped-def]

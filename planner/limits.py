@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .safety import SAFETY_FIELDS, SafetyLimitError, SafetyLimits
 
 FloatArray = NDArray[np.float64]
 
@@ -37,6 +40,8 @@ class Limits:
         cartesian_acceleration: (6,) m/s^2 x3 then rad/s^2 x3.
         joint_jerk_rad_s3: optional (6,) rad/s^3.
         cartesian_jerk: optional (6,) m/s^3 x3 then rad/s^3 x3.
+        safety: optional safety-page limits (tool and elbow speed, stopping time), see
+            :mod:`planner.safety`; None when the scenario sets none.
     """
 
     joint_velocity_rad_s: FloatArray
@@ -46,6 +51,7 @@ class Limits:
     cartesian_acceleration: FloatArray
     joint_jerk_rad_s3: FloatArray | None = None
     cartesian_jerk: FloatArray | None = None
+    safety: SafetyLimits | None = None
 
     def __post_init__(self) -> None:
         _check("joint_velocity_rad_s", self.joint_velocity_rad_s, 6)
@@ -56,8 +62,8 @@ class Limits:
         _check("joint_jerk_rad_s3", self.joint_jerk_rad_s3, 6)
         _check("cartesian_jerk", self.cartesian_jerk, 6)
 
-    def to_json(self) -> dict[str, list[float] | None]:
-        """Plain-JSON form in SI units (the keys carry the units)."""
+    def to_json(self) -> dict[str, Any]:
+        """Plain-JSON form in SI units (the keys carry the units); ``safety`` only when set."""
 
         def conv(a: FloatArray | None) -> list[float] | None:
             return None if a is None else [float(v) for v in a]
@@ -70,6 +76,7 @@ class Limits:
             "cartesian_velocity_m_s_rad_s": conv(self.cartesian_velocity),
             "cartesian_acceleration_m_s2_rad_s2": conv(self.cartesian_acceleration),
             "cartesian_jerk_m_s3_rad_s3": conv(self.cartesian_jerk),
+            **({} if self.safety is None else {SAFETY_JSON_KEY: self.safety.to_json()}),
         }
 
     @classmethod
@@ -83,7 +90,7 @@ class Limits:
         """
         if not isinstance(data, dict):
             raise LimitsFormatError(f"must be an object, got {type(data).__name__}")
-        unknown = sorted(set(data) - set(JSON_KEYS))
+        unknown = sorted(set(data) - set(JSON_KEYS) - {SAFETY_JSON_KEY})
         if unknown:
             raise LimitsFormatError(
                 f"unknown key (allowed: {', '.join(JSON_KEYS)})", key=str(unknown[0])
@@ -105,6 +112,7 @@ class Limits:
             cartesian_acceleration=_present(values["cartesian_acceleration_m_s2_rad_s2"]),
             joint_jerk_rad_s3=values["joint_jerk_rad_s3"],
             cartesian_jerk=values["cartesian_jerk_m_s3_rad_s3"],
+            safety=_safety_from_json(data.get(SAFETY_JSON_KEY)),
         )
 
 
@@ -151,6 +159,32 @@ def _json_vector(raw: object, key: str, size: int, unit: str) -> FloatArray:
                 f"entry {i} is {value:.6g} {unit}: must be finite and positive", key=key
             )
     return np.asarray([float(v) for v in raw], dtype=float)
+
+
+SAFETY_JSON_KEY = "safety"
+"""Key of the optional safety limits in :meth:`Limits.to_json`: an object of the fields of
+:class:`planner.safety.SafetyLimits` (SI units in the names), each a positive number or null."""
+
+
+def _safety_from_json(raw: object) -> SafetyLimits | None:
+    if raw is None:
+        return None
+    if not isinstance(raw, dict):
+        raise LimitsFormatError("must be an object", key=SAFETY_JSON_KEY)
+    fields = {f: unit for f, (unit, _) in SAFETY_FIELDS.items()}
+    for name, value in raw.items():
+        key = f"{SAFETY_JSON_KEY}.{name}"
+        if name not in fields:
+            raise LimitsFormatError(f"unknown key (allowed: {', '.join(fields)})", key=key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise LimitsFormatError(f"is not a number: {value!r}", key=key)
+    try:
+        return SafetyLimits(**{f: None if v is None else float(v) for f, v in raw.items()})
+    except SafetyLimitError as exc:
+        raise LimitsFormatError(f"{exc.value:.6g} {fields[exc.key]}: {exc.detail}",
+                                key=f"{SAFETY_JSON_KEY}.{exc.key}") from None  # fmt: skip
+    except OverflowError:
+        raise LimitsFormatError("a number beyond the float range", key=SAFETY_JSON_KEY) from None
 
 
 def _present(values: FloatArray | None) -> FloatArray:

@@ -39,6 +39,7 @@ from .optimize import (
 from .options import OPTIMIZERS, PlanOptions, spline_degree, spline_extra_knots
 from .path import PathProblem, check_key_poses, problem_for_scenario, sample_parameters
 from .result import ConstraintReport, PlanResult
+from .safety import CONSTRAINT_AXES, describe_safety_limit
 from .scenario import Scenario
 from .smooth import SmoothSettings, optimize_smooth
 from .smooth_terms import corridor_distance_m, fit_control_points
@@ -294,6 +295,8 @@ _LIMIT_UNITS: dict[str, tuple[str, str, str]] = {
 def _describe_limit(scenario: Scenario, constraint: str, axis: int) -> str:
     """``"joint_velocity of joint 2 (limit 0.01 deg/s)"`` for a constraint and 0-based axis."""
     lim = scenario.limits
+    if constraint in CONSTRAINT_AXES:
+        return describe_safety_limit(lim, constraint, axis)
     field = {
         "joint_velocity": lim.joint_velocity_rad_s,
         "joint_acceleration": lim.joint_acceleration_rad_s2,

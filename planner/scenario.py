@@ -29,6 +29,8 @@ from .ik import ALL_BRANCHES, Branch
 from .limits import Limits
 from .orientation import ROTATIONS
 from .robot import RobotModel, get_robot
+from .safety import SCENARIO_KEYS as SAFETY_SCENARIO_KEYS
+from .safety import SafetyLimits, safety_value_problem
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -55,6 +57,7 @@ _SCHEMA: dict[str, Any] = {
     "limits": {
         "joint": {"velocity_deg_s": list, "acceleration_deg_s2": list, "jerk_deg_s3": list},
         "cartesian": {"position_mm": list, "velocity": list, "acceleration": list, "jerk": list},
+        "safety": {key: (int, float) for key in SAFETY_SCENARIO_KEYS},
     },
     "controller": {"rate_hz": (int, float)},
 }
@@ -404,6 +407,7 @@ def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
         cartesian_velocity=cv,
         cartesian_acceleration=ca,
         cartesian_jerk=cj,
+        safety=_safety(lim.get("safety"), source),
     )
     start = _vector(
         robot_t, "robot.start_configuration_deg", 6, "deg", source, positive=False, required=False
@@ -467,6 +471,26 @@ def check_tcp(tcp_mm_rad: FloatArray, source: str = "", key: str = "robot.tcp") 
         raise ScenarioError(f"the TCP rotation vector's norm {angle:.6g} rad is above 2 pi rad",
                             source=source, key=key)  # fmt: skip
     return np.concatenate([tcp_mm_rad[:3] * 1e-3, tcp_mm_rad[3:]])
+
+
+def _safety(table: dict[str, Any] | None, source: str) -> SafetyLimits | None:
+    """``[limits.safety]`` (the pendant's units: mm/s, s) -> :class:`SafetyLimits` (SI), or
+    None when the table is absent."""
+    if table is None:
+        return None
+    fields: dict[str, float] = {}
+    for key, value in table.items():
+        field_name, unit, factor = SAFETY_SCENARIO_KEYS[key]
+        try:
+            v = float(value)
+        except OverflowError:  # a TOML integer beyond the float range
+            v = math.inf if value > 0 else -math.inf
+        problem = safety_value_problem(field_name, v * factor, unit, factor)
+        if problem:
+            raise ScenarioError(f"{v:.6g} {unit}: {problem}", source=source,
+                                key=f"limits.safety.{key}")  # fmt: skip
+        fields[field_name] = v * factor
+    return SafetyLimits(**fields)
 
 
 def _payload(

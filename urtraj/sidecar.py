@@ -26,6 +26,11 @@ The format is a JSON object (units in the key names)::
     payload_cog_m    no        3 numbers, the payload's centre of gravity in the flange frame, m
     calibration_checksum  no   8 hex digits (planner.calibration.ArmCalibration.checksum) of the
                                calibrated table planned for, or null for the nominal table
+    calibration_deltas    no   the calibration planned for (with calibration_checksum, whose
+                               checksum it must have): {"delta_a_m", "delta_d_m",
+                               "delta_alpha_rad", "delta_theta_rad"}, 6 numbers each (m, rad),
+                               within the plausible deltas; the arm the safety limits
+                               (limits.safety) are re-checked on
 
 Checks against the CSV (:meth:`Sidecar.check_describes`): its sample period is
 ``1 / rate_hz`` (within :data:`PERIOD_TOLERANCE_S`), its first row is at t = 0 and its last at
@@ -42,6 +47,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from planner.calibration import ArmCalibration
 from planner.controllers import CONTROL_RATES_HZ, PERIOD_TOLERANCE_S, RATES_TEXT
 from planner.errors import ScenarioError
 from planner.limits import Limits, LimitsFormatError
@@ -76,6 +82,7 @@ _SCHEMA: dict[str, tuple[tuple[type, ...], bool]] = {
     "payload_kg": (_NUMBER, False),
     "payload_cog_m": ((list,), False),
     "calibration_checksum": ((str, type(None)), False),
+    "calibration_deltas": ((dict,), False),
 }
 """key -> (accepted JSON types, required)."""
 
@@ -109,6 +116,7 @@ class Sidecar:
         payload_kg: the payload, kg.
         payload_cog_m: its centre of gravity in the flange frame, m, (3,).
         calibration_checksum: the calibrated table's checksum, or None (nominal table).
+        calibration: the calibration planned for, when the sidecar records its deltas.
     """
 
     path: Path
@@ -121,6 +129,13 @@ class Sidecar:
     payload_kg: float = 0.0
     payload_cog_m: tuple[float, ...] = (0.0, 0.0, 0.0)
     calibration_checksum: str | None = None
+    calibration: ArmCalibration | None = None
+
+    @property
+    def arm(self) -> RobotModel:
+        """The arm as planned: the calibrated table (when recorded) carrying the TCP."""
+        base = self.robot if self.calibration is None else self.calibration.apply(self.robot)
+        return base.with_tcp(self.tcp_m_rad)
 
     @property
     def scenario(self) -> str:
@@ -195,7 +210,17 @@ def sidecar_content(result: PlanResult) -> dict[str, Any]:
         "calibration_checksum": None
         if result.scenario.calibration is None
         else result.scenario.calibration.checksum,
+        **_calibration_deltas(result.scenario.calibration),
     }
+
+
+_DELTA_KEYS = ("delta_a_m", "delta_d_m", "delta_alpha_rad", "delta_theta_rad")
+
+
+def _calibration_deltas(calibration: ArmCalibration | None) -> dict[str, Any]:
+    if calibration is None:
+        return {}
+    return {"calibration_deltas": {k: list(getattr(calibration, k)) for k in _DELTA_KEYS}}
 
 
 def write_sidecar(trajectory_csv: str | Path, result: PlanResult) -> Path:
@@ -315,7 +340,33 @@ def parse_sidecar(text: str, *, path: Path | str) -> Sidecar:
     ):
         raise SidecarError(path, f"{checksum!r} is not 8 lower-case hex digits",
                            key="calibration_checksum")  # fmt: skip
-    return Sidecar(Path(path), robot, rate_hz, total, limits, data, tcp, payload, cog, checksum)
+    calibration = _calibration(path, data, robot, checksum)
+    return Sidecar(Path(path), robot, rate_hz, total, limits, data, tcp, payload, cog, checksum,
+                   calibration)  # fmt: skip
+
+
+def _calibration(
+    path: Path | str, data: dict[str, Any], robot: RobotModel, checksum: str | None
+) -> ArmCalibration | None:
+    """``calibration_deltas``: four lists of 6 numbers, plausible, with ``checksum``."""
+    raw = data.get("calibration_deltas")
+    if raw is None:
+        return None
+    key = "calibration_deltas"
+    if set(raw) != set(_DELTA_KEYS):
+        raise SidecarError(path, f"needs exactly the keys {', '.join(_DELTA_KEYS)}", key=key)
+    deltas = {k: _numbers(path, raw, k, 6, k.rsplit("_", 1)[-1]) for k in _DELTA_KEYS}
+    if any(v is None for v in deltas.values()):
+        raise SidecarError(path, "needs 6 numbers per delta (m, rad), not null", key=key)
+    cal = ArmCalibration(robot.name, **deltas)  # type: ignore[arg-type]
+    try:
+        cal.check_plausible()
+    except ScenarioError as exc:
+        raise SidecarError(path, exc.detail, key=f"{key}.{exc.key}") from None
+    if cal.checksum != checksum:
+        raise SidecarError(path, f"the deltas' checksum is {cal.checksum}, the sidecar's "
+                           f"calibration_checksum {checksum}", key=key)  # fmt: skip
+    return cal
 
 
 def _numbers(

@@ -85,7 +85,7 @@ def load_trajectory(path: str | Path, controller: str | None) -> LoadedTrajector
             sidecar.check_controller(controller)
         sidecar.check_describes(traj)
         robot = sidecar.robot
-        limits = JointLimits.for_robot(robot, sidecar.limits)
+        limits = JointLimits.for_robot(robot, sidecar.limits, arm=sidecar.arm)
     else:
         robot = get_generation(controller or DEFAULT_CONTROLLER).default_robot
         limits = JointLimits.for_robot(robot)
