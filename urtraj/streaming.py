@@ -32,9 +32,11 @@ def stream_file(trajectory: str, host: str, *, way: str, controller: str | None,
     ``controller`` None: the sidecar's robot's generation (cb3 for a bare CSV).
     ``progress(phase, done, total)`` is called from a watcher thread, if given.
     ``calibration``: the arm's calibration file; a trajectory planned for another table is
-    refused (exit 3) unless ``force``.
+    refused (exit 3) unless ``force``. The TCP and payload the sidecar records are set on the
+    controller before the run moves (:mod:`drivers.stream.cell`).
     """
     from drivers.errors import DriverError
+    from drivers.stream.cell import CellSetup
     from drivers.stream.preflight import ControllerNotReady, PreflightError
     from drivers.stream.runner import RunOptions, run_trajectory
     from drivers.stream.stream_run import StreamAborted
@@ -53,6 +55,8 @@ def stream_file(trajectory: str, host: str, *, way: str, controller: str | None,
             force=force, record=record, modbus_port=modbus_port, rt_priority=rt_priority,
             progress=progress,
             metadata={"scenario": loaded.metadata.get("scenario", ""), "trajectory": trajectory},
+            cell=None if loaded.sidecar is None else CellSetup(
+                loaded.sidecar.tcp_m_rad, loaded.sidecar.payload_kg, loaded.sidecar.payload_cog_m),
         )  # fmt: skip
     except ValueError as exc:
         raise UserError(str(exc)) from None

@@ -41,6 +41,7 @@ import numpy as np
 
 from drivers.errors import DriverError
 from drivers.record.run_recording import RunLog, now_ns
+from drivers.stream.cell import CellSetup
 from drivers.stream.preflight import (
     CheckedTrajectory,
     check_controller_ready,
@@ -122,24 +123,28 @@ class DeliveryStats:
                 f"over {self.packages} packages")  # fmt: skip
 
 
-def approach_program(q_rad: Any, *, speed_rad_s: float, accel_rad_s2: float) -> str:
+def approach_program(q_rad: Any, *, speed_rad_s: float, accel_rad_s2: float,
+                     cell: CellSetup | None = None) -> str:  # fmt: skip
     """A program that only ``movej``s to ``q_rad`` (6,) rad: no ``servoj``, so the approach
-    commands no setpoint of the plan (the stream itself executes sample 0)."""
+    commands no setpoint of the plan (the stream itself executes sample 0). It sets ``cell``'s
+    TCP and payload first."""
     from urscript.parameters import format_float
     from urscript.servoj_program import header_block
 
     q = ", ".join(format_float(float(x)) for x in q_rad)
     header = header_block([("", "urtraj approach: move to the first sample of a register "
                                 "stream")])  # fmt: skip
-    return (f"def urtraj_approach():\n{header}\n  movej([{q}], a={format_float(accel_rad_s2)}, "
-            f"v={format_float(speed_rad_s)})\nend\n")  # fmt: skip
+    setup = "".join(f"\n  {line}" for line in ([] if cell is None else cell.program_lines()))
+    return (f"def urtraj_approach():\n{header}{setup}\n  movej([{q}], "
+            f"a={format_float(accel_rad_s2)}, v={format_float(speed_rad_s)})\nend\n")  # fmt: skip
 
 
 def approach(host: str, traj: Trajectory, log: RunLog, *, settings: StreamSettings,
-             frequency_hz: float) -> None:  # fmt: skip
+             frequency_hz: float, cell: CellSetup | None = None) -> None:  # fmt: skip
     """Move to the first sample with a ``movej`` program, if needed."""
     source = approach_program(traj.q_rad[0], speed_rad_s=min(settings.approach_speed_rad_s, 1.05),
-                              accel_rad_s2=min(settings.approach_accel_rad_s2, 1.4))  # fmt: skip
+                              accel_rad_s2=min(settings.approach_accel_rad_s2, 1.4),
+                              cell=cell)  # fmt: skip
     sub = RunLog(way=log.way, command_name="approach")
     try:
         run_program(host, source, sub, n_samples=1, period_s=traj.sample_period_s,
@@ -151,9 +156,9 @@ def approach(host: str, traj: Trajectory, log: RunLog, *, settings: StreamSettin
 
 
 def stream_registers(host: str, run: CheckedTrajectory, log: RunLog,
-                     settings: StreamSettings) -> int:  # fmt: skip
+                     settings: StreamSettings, cell: CellSetup | None = None) -> int:  # fmt: skip
     """Stream ``run.trajectory`` through the registers; returns the setpoints sent (N when
-    complete)."""
+    complete). The look-ahead program sets ``cell``'s TCP and payload before it moves."""
     from urscript.lookahead_program import LookaheadRegisters, render_lookahead_program
 
     traj = run.trajectory
@@ -164,7 +169,7 @@ def stream_registers(host: str, run: CheckedTrajectory, log: RunLog,
     program = render_lookahead_program(
         controller=controller, capacity=settings.lookahead_for(control_period_s),
         register_base=settings.register_base, lookahead_time_s=settings.lookahead_time_s,
-        gain=settings.gain,
+        gain=settings.gain, **({} if cell is None else cell.program_kwargs()),
     )  # fmt: skip
     with RtdeClient(host) as probe:
         probe.setup_outputs(STATE_FIELDS, frequency_hz)
@@ -172,7 +177,7 @@ def stream_registers(host: str, run: CheckedTrajectory, log: RunLog,
         status = status_from_outputs(probe.receive())
     check_controller_ready(status)
     if check_start_distance(status.actual_q_rad, traj.q_rad[0]).max_abs_rad > 1e-6:
-        approach(host, traj, log, settings=settings, frequency_hz=frequency_hz)
+        approach(host, traj, log, settings=settings, frequency_hz=frequency_hz, cell=cell)
     with RtdeClient(host) as client:
         client.setup_outputs(STATE_FIELDS + regs.output_fields, frequency_hz)
         recipe = client.setup_inputs(regs.input_fields)

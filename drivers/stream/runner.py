@@ -23,6 +23,7 @@ from typing import Any
 
 from drivers.errors import DriverError
 from drivers.record.run_recording import RunLog, now_ns, write_run_recording
+from drivers.stream.cell import CellSetup
 from drivers.stream.preflight import CheckedTrajectory, JointLimits, check_run
 from drivers.stream.register_stream import stream_registers
 from drivers.stream.servoj_stream import stream_servoj
@@ -58,6 +59,8 @@ class RunOptions:
             until the stream starts, then ``("stream", samples sent, N)`` (for a program: the
             control periods since it started, its own movej included), ``("done", sent, N)``
             once at the end.
+        cell: the TCP and payload to set before moving (:mod:`drivers.stream.cell`); None or
+            a bare flange: nothing is set.
     """
 
     way: str
@@ -69,6 +72,7 @@ class RunOptions:
     rt_priority: int = 0
     metadata: Mapping[str, Any] = field(default_factory=dict)
     progress: Callable[[str, int, int], None] | None = None
+    cell: CellSetup | None = None
 
     def __post_init__(self) -> None:
         if self.way not in WAYS:
@@ -102,6 +106,8 @@ def run_trajectory(host: str, traj: Trajectory, robot: RobotModel, limits: Joint
         "limits.joint_velocity_rad_s": repr(limits.velocity_rad_s.tolist()),
         "limits.joint_acceleration_rad_s2": repr(limits.acceleration_rad_s2.tolist()),
         **options.metadata,
+        **({} if options.cell is None or options.cell.is_bare
+           else {"cell": options.cell.text()}),
     }  # fmt: skip
     sent = 0
     try:
@@ -165,9 +171,9 @@ def _watch(log: RunLog, traj: Trajectory, options: RunOptions) -> Iterator[None]
 def _dispatch(host: str, run: CheckedTrajectory, log: RunLog, options: RunOptions,
               source: str) -> int:  # fmt: skip
     if options.way == "servoj":
-        return stream_servoj(host, run, log, options.settings)
+        return stream_servoj(host, run, log, options.settings, cell=options.cell)
     if options.way == "registers":
-        return stream_registers(host, run, log, options.settings)
+        return stream_registers(host, run, log, options.settings, cell=options.cell)
     return _program(host, run, log, source)
 
 
@@ -184,6 +190,7 @@ def program_source(traj: Trajectory, options: RunOptions) -> str:
         lookahead_time_s=settings.lookahead_time_s, gain=settings.gain,
         movej_speed_rad_s=min(settings.approach_speed_rad_s, MOVEJ_SPEED_RANGE_RAD_S[1]),
         movej_accel_rad_s2=min(settings.approach_accel_rad_s2, MOVEJ_ACCEL_RANGE_RAD_S2[1]),
+        **({} if options.cell is None else options.cell.program_kwargs()),
     )  # fmt: skip
     check_program_size(len(source.encode("utf-8")))
     return source

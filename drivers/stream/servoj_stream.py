@@ -37,6 +37,7 @@ import numpy as np
 from drivers.errors import DriverError
 from drivers.record.run_recording import RunLog, now_ns
 from drivers.stream import worker_link as wl
+from drivers.stream.cell import CellSetup
 from drivers.stream.preflight import CheckedTrajectory, ControllerNotReady
 from drivers.stream.program_upload import stop_robot
 from drivers.stream.settings import StreamSettings
@@ -196,7 +197,7 @@ def _worker_env() -> dict[str, str]:
 
 
 def stream_servoj(host: str, run: CheckedTrajectory, log: RunLog,
-                  settings: StreamSettings) -> int:  # fmt: skip
+                  settings: StreamSettings, cell: CellSetup | None = None) -> int:  # fmt: skip
     """Stream ``run.trajectory`` with servoJ; returns the setpoints sent (N when complete).
 
     ``log`` receives every sent setpoint, actual state and event as the worker reports them.
@@ -208,7 +209,8 @@ def stream_servoj(host: str, run: CheckedTrajectory, log: RunLog,
         q_path, job_path = Path(tmp) / "q.npy", Path(tmp) / "job.json"
         np.save(q_path, run.trajectory.q_rad)
         job = {"host": host, "q_path": str(q_path), "period_s": run.trajectory.sample_period_s,
-               "settings": asdict(settings)}  # fmt: skip
+               "settings": asdict(settings),
+               "cell": None if cell is None or cell.is_bare else asdict(cell)}  # fmt: skip
         job_path.write_text(json.dumps(job), encoding="utf-8")
         read_fd, write_fd = os.pipe()
         cmd = [sys.executable, "-m", "drivers.stream.servoj_worker", str(job_path), str(write_fd)]

@@ -10,7 +10,8 @@ Sequence (:func:`stream_here`):
 
 1. RTDEReceiveInterface: robot mode, safety mode and protective stop
    (:func:`drivers.stream.preflight.check_controller_ready`), distance to the first sample;
-2. RTDEControlInterface (uploads ur_rtde's control script; it must be running);
+2. RTDEControlInterface (uploads ur_rtde's control script; it must be running); the cell's
+   TCP and payload (``setTcp``, ``setPayload``) when the plan has a tool or a payload;
 3. ``moveJ`` to the first sample at ``approach_speed_rad_s``; the joints must then be within
    ``start_tolerance_rad`` of it;
 4. everything the loop needs is prepared, then ``setWatchdog`` (the control script stops if
@@ -45,6 +46,7 @@ from numpy.typing import NDArray
 from drivers.errors import DriverError
 from drivers.record.run_recording import now_ns
 from drivers.stream import worker_link as wl
+from drivers.stream.cell import CellSetup
 from drivers.stream.preflight import (
     ControllerNotReady,
     ControllerStatus,
@@ -134,7 +136,7 @@ def _connect(factory: Any, host: str, what: str) -> Any:
 
 
 def stream_here(host: str, q_plan: FloatArray, period_s: float, link: Link,
-                settings: StreamSettings) -> int:  # fmt: skip
+                settings: StreamSettings, cell: CellSetup | None = None) -> int:  # fmt: skip
     """Stream ``q_plan`` (N, 6), rad, every ``period_s`` s; returns N.
 
     Raises :class:`PreflightError` (nothing moved), :class:`WorkerConnectionError`, or
@@ -173,6 +175,9 @@ def stream_here(host: str, q_plan: FloatArray, period_s: float, link: Link,
         check_controller_ready(receive_status(receive))
         if not control.isProgramRunning():
             raise ControllerNotReady("ur_rtde's control script is not running on the controller")
+        if cell is not None and not cell.is_bare:
+            set_cell(control, cell)
+            link.event("cell", f"setTcp and setPayload before moving: {cell.text()}")
         eta = distance.approach_time_s(settings.approach_speed_rad_s,
                                        settings.approach_accel_rad_s2)  # fmt: skip
         link.event("approach", f"moveJ to sample 0: joint {distance.joint + 1} moves "
@@ -206,6 +211,16 @@ def stream_here(host: str, q_plan: FloatArray, period_s: float, link: Link,
                 control.stopScript()
             control.disconnect()
         receive.disconnect()
+
+
+def set_cell(control: Any, cell: CellSetup) -> None:
+    """``setTcp`` and ``setPayload`` through ur_rtde; raises :class:`ControllerNotReady` when
+    the controller refuses either (nothing has moved)."""
+    if not control.setTcp(list(cell.tcp_m_rad)):
+        raise ControllerNotReady(f"the controller refused setTcp({list(cell.tcp_m_rad)})")
+    if not control.setPayload(cell.payload_kg, list(cell.payload_cog_m)):
+        raise ControllerNotReady(f"the controller refused setPayload({cell.payload_kg:g}, "
+                                 f"{list(cell.payload_cog_m)})")  # fmt: skip
 
 
 def phase_locked_start(control: Any, receive: Any, period_s: float, phase: float) -> timedelta:
@@ -306,7 +321,8 @@ def run_job(job_path: Path, out: IO[str]) -> int:
     settings = StreamSettings(**job["settings"])
     link = Link(out)
     try:
-        sent = stream_here(job["host"], q_plan, float(job["period_s"]), link, settings)
+        cell = None if job.get("cell") is None else CellSetup(**job["cell"])
+        sent = stream_here(job["host"], q_plan, float(job["period_s"]), link, settings, cell)
         link.outcome({"sent": sent})
     except WorkerAbort as exc:
         link.outcome({"abort": {"reason": exc.reason, "detail": exc.detail,
