@@ -34,6 +34,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
         "--calibration", metavar="CAL.toml", default=None,
         help="the arm's calibration: refuse (exit 3) a trajectory planned for another table",
     )  # fmt: skip
+    u.add_argument(
+        "--host", default=None,
+        help="the robot the program is for: refuse (exit 3) a trajectory for another model or "
+        "calibration than it reports (read from its primary interface, 30001)",
+    )  # fmt: skip
     from urscript.file_rules import MAX_PROGRAM_BYTES
 
     u.add_argument(
@@ -64,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         text = servoj_program_text(
             args.trajectory, controller=args.controller, form=args.form,
             lookahead_time_s=args.lookahead_s, gain=args.gain, name=args.name, force=args.force,
-            calibration=args.calibration,
+            calibration=args.calibration, host=args.host,
         )  # fmt: skip
     else:
         text = rtde_program_text(controller=args.controller, register_base=args.register_base,

@@ -36,17 +36,27 @@ def _script_errors_are_bad_input() -> Iterator[None]:
 def servoj_program_text(trajectory: str, *, controller: str, form: Form = "compact",
                         lookahead_time_s: float = 0.1, gain: float = 300.0,
                         name: str | None = None, force: bool = False,
-                        calibration: str | Path | None = None) -> str:  # fmt: skip
+                        calibration: str | Path | None = None,
+                        host: str | None = None) -> str:  # fmt: skip
     """The servoj program replaying ``trajectory`` (a CSV path with its sidecar).
 
     Every sample is re-checked first unless ``force``; with ``calibration`` (the arm's
     calibration file) a trajectory planned for another table is refused (exit 3) unless
-    ``force``. Raises :class:`UserError` (exit 2 bad input, exit 3 refused by a re-check).
+    ``force``. With ``host`` (the robot the program is for) a trajectory for another model or
+    calibrated table than that robot reports is refused too (exit 3; exit 4 when it cannot be
+    read), unless ``force``. Raises :class:`UserError` (exit 2 bad input, exit 3 refused by a
+    re-check).
     """
     from urscript.controllers import get_controller
     from urscript.servoj_program import render_servoj_program_from_trajectory
 
-    from .trajectory_files import check_calibration_matches, load_trajectory, recheck
+    from .trajectory_files import (
+        FORCE_WARNING,
+        check_calibration_matches,
+        check_robot_matches,
+        load_trajectory,
+        recheck,
+    )
 
     with _script_errors_are_bad_input():
         period = get_controller(controller).control_period_s
@@ -55,6 +65,10 @@ def servoj_program_text(trajectory: str, *, controller: str, form: Form = "compa
         recheck(loaded, period, controller)
         if calibration is not None:
             check_calibration_matches(loaded, calibration)
+        if host is not None:
+            check_robot_matches(loaded, host)
+    elif host is not None:
+        print(f"urtraj: warning: {FORCE_WARNING}", file=sys.stderr)
     meta = loaded.metadata
     header = {
         "scenario": str(meta.get("scenario", loaded.path.stem)),

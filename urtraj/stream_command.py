@@ -5,8 +5,10 @@ validated by :mod:`urtraj.sidecar`) supplies the robot and the limits every samp
 against; a bare CSV is checked against the robot's own limits (the robot follows ``--controller``:
 cb3 -> ur5, e-series -> ur5e). Exit codes: 0 done, 2 bad input (also an invalid sidecar, a sidecar
 for another controller generation, a truncated trajectory, a ``--via program`` program larger than
-a controller accepts), 3 refused by the limit check or a
-period mismatch, 4 controller not ready / connection lost / protective stop / deviation, 130
+a controller accepts), 3 refused by the limit check, a
+period mismatch, or a robot that reports another model or calibrated table than the plan's
+(read from its primary interface before anything moves; ``--force`` skips that and says so),
+4 controller not ready / connection lost / protective stop / deviation, 130
 interrupted (after the robot was commanded to stop).
 """
 
@@ -69,7 +71,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
                    help="registers: setpoints kept buffered in the robot program ahead of the "
                         f"one executing, 2-1000 (default: {DEFAULT_LOOKAHEAD_S:g} s of samples, "
                         "63 on CB3, 250 on e-Series)")  # fmt: skip
-    p.add_argument("--force", action="store_true", help="skip the per-sample limit check")
+    p.add_argument("--force", action="store_true",
+                   help="skip the per-sample limit check and the comparison of the robot's "
+                   "model and calibration with the plan's")  # fmt: skip
     p.add_argument(
         "--calibration", metavar="CAL.toml", default=None,
         help="the arm's calibration: refuse (exit 3) a trajectory planned for another table",

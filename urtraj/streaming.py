@@ -10,6 +10,7 @@ deviation, 130 interrupted (after the robot was commanded to stop).
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -32,22 +33,26 @@ def stream_file(trajectory: str, host: str, *, way: str, controller: str | None,
     ``controller`` None: the sidecar's robot's generation (cb3 for a bare CSV).
     ``progress(phase, done, total)`` is called from a watcher thread, if given.
     ``calibration``: the arm's calibration file; a trajectory planned for another table is
-    refused (exit 3) unless ``force``. The TCP and payload the sidecar records are set on the
-    controller before the run moves (:mod:`drivers.stream.cell`).
+    refused (exit 3) unless ``force``, and so is one for another model or calibrated table
+    than the robot at ``host`` reports (:func:`drivers.stream.cell.check_arm`, after the limit
+    re-check and before anything moves; exit 4 when that cannot be read). The TCP and payload
+    the sidecar records are set on the controller before the run moves.
     """
     from drivers.errors import DriverError
-    from drivers.stream.cell import CellSetup
     from drivers.stream.preflight import ControllerNotReady, PreflightError
+    from drivers.stream.primary_client import PrimaryClientError
     from drivers.stream.runner import RunOptions, run_trajectory
     from drivers.stream.stream_run import StreamAborted
     from drivers.wire.errors import WireError
     from planner.errors import InfeasibleTrajectoryError
     from urscript.errors import ProgramTooLargeError
 
-    from .trajectory_files import check_calibration_matches, load_trajectory
+    from .trajectory_files import FORCE_WARNING, cell_of, check_calibration_matches, load_trajectory
 
     loaded = load_trajectory(trajectory, controller)
-    if calibration is not None and not force:
+    if force:
+        print(f"urtraj: warning: {FORCE_WARNING}", file=sys.stderr)
+    elif calibration is not None:
         check_calibration_matches(loaded, calibration)
     try:
         options = RunOptions(
@@ -55,8 +60,7 @@ def stream_file(trajectory: str, host: str, *, way: str, controller: str | None,
             force=force, record=record, modbus_port=modbus_port, rt_priority=rt_priority,
             progress=progress,
             metadata={"scenario": loaded.metadata.get("scenario", ""), "trajectory": trajectory},
-            cell=None if loaded.sidecar is None else CellSetup(
-                loaded.sidecar.tcp_m_rad, loaded.sidecar.payload_kg, loaded.sidecar.payload_cog_m),
+            cell=cell_of(loaded),
         )  # fmt: skip
     except ValueError as exc:
         raise UserError(str(exc)) from None
@@ -72,5 +76,10 @@ def stream_file(trajectory: str, host: str, *, way: str, controller: str | None,
         raise UserError(str(exc), EXIT_CONTROLLER) from None
     except (PreflightError, InfeasibleTrajectoryError) as exc:
         raise UserError(str(exc), EXIT_REFUSED) from None
+    except PrimaryClientError as exc:
+        raise UserError(
+            f"cannot read the robot's model and calibration from {host}:{exc.port} (primary "
+            f"interface): {exc}; --force skips this check", EXIT_CONTROLLER,
+        ) from None  # fmt: skip
     except (DriverError, WireError) as exc:
         raise UserError(str(exc) + suffix, EXIT_CONTROLLER) from None

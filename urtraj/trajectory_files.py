@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from planner.check import JointLimits, check_ends_at_rest, check_trajectory
 from planner.controllers import DEFAULT_CONTROLLER, get_generation
@@ -18,8 +18,11 @@ from planner.errors import InfeasibleTrajectoryError
 from planner.robot import RobotModel
 from planner.trajectory import Trajectory, TrajectoryFormatError
 
-from .errors import EXIT_REFUSED, UserError
+from .errors import EXIT_CONTROLLER, EXIT_REFUSED, UserError
 from .sidecar import Sidecar, read_sidecar
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from drivers.stream.cell import CellSetup
 
 
 @dataclass(frozen=True)
@@ -133,3 +136,42 @@ def check_calibration_matches(loaded: LoadedTrajectory, calibration: str | Path)
             f"{calibration} is {cal.checksum}; re-plan with --calibration {calibration} "
             "(--force skips this check)", EXIT_REFUSED,
         )  # fmt: skip
+
+
+def check_robot_matches(loaded: LoadedTrajectory, host: str, port: int | None = None) -> None:
+    """Refuse (exit 3) a trajectory for another arm than the one at ``host`` reports on its
+    primary interface (:func:`drivers.stream.cell.check_arm`: another model, or another
+    calibrated table when it reports its kinematics info). A bare CSV names no model and no
+    table, so it is not compared.
+
+    Raises:
+        UserError: exit 3 on a mismatch; exit 4 when the controller's model cannot be read.
+    """
+    from drivers.stream.cell import ArmMismatch, check_arm
+    from drivers.stream.primary_client import PrimaryClientError
+
+    try:
+        check_arm(host, cell_of(loaded), loaded.path.name, port)
+    except ArmMismatch as exc:
+        raise UserError(str(exc), EXIT_REFUSED) from None
+    except PrimaryClientError as exc:
+        raise UserError(
+            f"cannot read the robot's model and calibration from {host}:{exc.port} (primary "
+            f"interface): {exc}; --force skips this check", EXIT_CONTROLLER,
+        ) from None  # fmt: skip
+
+
+def cell_of(loaded: LoadedTrajectory) -> CellSetup:
+    """The cell a loaded trajectory was planned for (its sidecar's TCP, payload, model and
+    calibration checksum; a bare flange of no known model for a bare CSV)."""
+    from drivers.stream.cell import CellSetup
+
+    side = loaded.sidecar
+    if side is None:
+        return CellSetup()
+    return CellSetup(side.tcp_m_rad, side.payload_kg, side.payload_cog_m, side.robot.name,
+                     side.calibration_checksum)  # fmt: skip
+
+
+FORCE_WARNING = "--force: the robot's model and calibration were not compared with the plan's"
+"""The line ``--force`` prints where it skips :func:`check_robot_matches`."""

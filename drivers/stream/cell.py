@@ -5,6 +5,10 @@ first motion every way sets them on the controller: ``servoj`` through ur_rtde
 (``RTDEControlInterface.setTcp`` / ``setPayload``), ``registers`` and ``program`` in the
 program itself (``set_tcp`` / ``set_payload`` before its first move). A bare flange without
 payload sets nothing, as the exported programs do.
+
+The cell also names the arm the plan is for (model and calibrated table): before anything
+moves, :func:`check_arm` compares it with what the robot reports on its primary interface and
+refuses another model or another table (:class:`ArmMismatch`).
 """
 
 from __future__ import annotations
@@ -12,6 +16,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from typing import Any
+
+from drivers.stream.preflight import PreflightError
 
 
 @dataclass(frozen=True)
@@ -22,11 +28,16 @@ class CellSetup:
         tcp_m_rad: the TCP in the flange frame, ``[x, y, z, rx, ry, rz]`` (m, rad), 6 values.
         payload_kg: the payload, kg (>= 0).
         payload_cog_m: its centre of gravity in the flange frame, m, 3 values.
+        robot: the model the plan is for (``"ur5"``), or None when unknown (a bare CSV).
+        calibration_checksum: the calibrated table planned for
+            (:attr:`planner.calibration.ArmCalibration.checksum`), None for the nominal table.
     """
 
     tcp_m_rad: tuple[float, ...] = (0.0,) * 6
     payload_kg: float = 0.0
     payload_cog_m: tuple[float, ...] = (0.0, 0.0, 0.0)
+    robot: str | None = None
+    calibration_checksum: str | None = None
 
     def __post_init__(self) -> None:
         tcp = tuple(float(v) for v in self.tcp_m_rad)
@@ -66,3 +77,54 @@ class CellSetup:
         """``"TCP [...] (m, rad), payload 2 kg at [...] m"``."""
         return (f"TCP {list(self.tcp_m_rad)} (m, rad), payload {self.payload_kg:g} kg at "
                 f"{list(self.payload_cog_m)} m")  # fmt: skip
+
+
+class ArmMismatch(PreflightError):
+    """The robot reports another model or calibrated table than the plan's (nothing moved).
+
+    Attributes:
+        quantity: ``"model"`` or ``"calibration"``; planned, reported: the two values.
+    """
+
+    def __init__(self, message: str, *, quantity: str, planned: str, reported: str) -> None:
+        self.quantity, self.planned, self.reported = quantity, planned, reported
+        super().__init__(message)
+
+
+def check_arm(host: str, cell: CellSetup, name: str = "the trajectory",
+              port: int | None = None) -> None:  # fmt: skip
+    """Refuse a plan for another arm than the one at ``host``: another model, or (when the
+    controller reports its kinematics info) another calibrated table; a nominal plan is for
+    the nominal table's checksum. Nothing is compared when ``cell.robot`` is None.
+
+    Raises:
+        ArmMismatch: on a mismatch (``name`` is the plan in the message).
+        drivers.stream.primary_client.PrimaryClientError: the primary interface could not be
+            read.
+    """
+    from drivers.stream.primary_client import PRIMARY_PORT, read_identity
+    from planner.calibration import ArmCalibration
+
+    if cell.robot is None:
+        return
+    identity = read_identity(host, PRIMARY_PORT if port is None else port)
+    if identity.robot != cell.robot:
+        raise ArmMismatch(
+            f"refused: {name} was planned for a {cell.robot}, the robot at {host} reports a "
+            f"{identity.robot} (software {identity.version_text}); plan for that model "
+            "(--force skips this check)", quantity="model", planned=cell.robot,
+            reported=identity.robot,
+        )  # fmt: skip
+    if identity.calibration_checksum is None:
+        return
+    planned = cell.calibration_checksum
+    expected = ArmCalibration(cell.robot).checksum if planned is None else planned
+    if identity.calibration_checksum != expected:
+        what = (f"the nominal {cell.robot} table (checksum {expected})" if planned is None
+                else f"calibration {planned}")  # fmt: skip
+        raise ArmMismatch(
+            f"refused: {name} was planned for {what}, the robot at {host} reports calibration "
+            f"{identity.calibration_checksum}; read it with urtraj calibration --host {host} "
+            "--out cal.toml and plan with --calibration cal.toml (--force skips this check)",
+            quantity="calibration", planned=expected, reported=identity.calibration_checksum,
+        )  # fmt: skip

@@ -81,15 +81,22 @@ class ControllerKinematics:
         Raises:
             DriverError: a robot type the planner has no table for.
         """
-        code = self.configuration.robot_type
-        major = self.version.major_version
-        generation = {3: "cb3", 5: "e-series"}.get(major)
-        robot = None if generation is None else robot_for_type(code, generation)
-        if robot is not None:
-            return robot.name
-        name = ROBOT_TYPE_NAMES.get(code, f"robot type {code}")
-        raise DriverError(f"the controller reports a {name} (software {self.version_text}); the "
-                          f"planner's robot table has {', '.join(ROBOTS)}")  # fmt: skip
+        return model_name(self.version, self.configuration)
+
+
+def model_name(version: VersionMessage, configuration: ConfigurationData) -> str:
+    """The planner's model name of the arm a controller reports (see
+    :meth:`ControllerKinematics.robot_model`; raises :class:`DriverError` likewise)."""
+    code = configuration.robot_type
+    major = version.major_version
+    generation = {3: "cb3", 5: "e-series"}.get(major)
+    robot = None if generation is None else robot_for_type(code, generation)
+    if robot is not None:
+        return robot.name
+    name = ROBOT_TYPE_NAMES.get(code, f"robot type {code}")
+    text = ".".join(str(v) for v in version.version)
+    raise DriverError(f"the controller reports a {name} (software {text}); the "
+                      f"planner's robot table has {', '.join(ROBOTS)}")  # fmt: skip
 
 
 _DECODED = (StateType.CONFIGURATION_DATA,)
@@ -105,7 +112,63 @@ def read_kinematics(
         PrimaryClientError: no connection, no version message first, no kinematics info
             within ``timeout_s``, a closed socket, or bytes that are not a primary stream.
     """
+    version, kinematics, configuration = _read(host, port, timeout_s, None)
+    if kinematics is None:  # pragma: no cover - _read waits for it without a grace period
+        raise PrimaryClientError("no kinematics info", host, port)
+    return ControllerKinematics(version, kinematics, configuration)
+
+
+KINEMATICS_GRACE_S = 1.0
+"""How long :func:`read_identity` waits for the kinematics info once the configuration data
+is in, s (state comes at 10 Hz; a controller may send the DH only when it changes)."""
+
+
+@dataclass(frozen=True)
+class ControllerIdentity:
+    """Which arm a controller says it is (:func:`read_identity`).
+
+    Attributes:
+        robot: the planner's model name (``"ur10e"``), from the robot type and generation.
+        calibration_checksum: :attr:`planner.calibration.ArmCalibration.checksum` of the DH
+            table its kinematics info reports, or None when it reported none in time.
+        version_text: the controller's software version.
+    """
+
+    robot: str
+    calibration_checksum: str | None
+    version_text: str
+
+
+def read_identity(
+    host: str, port: int = PRIMARY_PORT, timeout_s: float = DEFAULT_TIMEOUT_S
+) -> ControllerIdentity:
+    """The model and the calibrated table's checksum the controller at ``host`` reports.
+
+    Raises:
+        PrimaryClientError: see :func:`read_kinematics` (the kinematics info may be missing:
+            the checksum is then None); also an arm the planner has no model for.
+    """
+    version, kinematics, configuration = _read(host, port, timeout_s, KINEMATICS_GRACE_S)
+    try:
+        name = model_name(version, configuration)
+    except DriverError as exc:
+        raise PrimaryClientError(str(exc), host, port) from None
+    checksum = None
+    if kinematics is not None:
+        dh = DhParameters(kinematics.dh_a_m, kinematics.dh_d_m, kinematics.dh_alpha_rad,
+                          kinematics.dh_theta_rad)  # fmt: skip
+        checksum = ArmCalibration.from_dh(name, dh).checksum
+    return ControllerIdentity(name, checksum, ".".join(str(v) for v in version.version))
+
+
+def _read(
+    host: str, port: int, timeout_s: float, kinematics_grace_s: float | None
+) -> tuple[VersionMessage, KinematicsInfo | None, ConfigurationData]:
+    """Version, kinematics info and configuration data of ``host:port``. With
+    ``kinematics_grace_s`` the kinematics info is waited for only that long after the
+    configuration data (None when it did not come); without, until ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
+    grace_end: float | None = None
     try:
         sock = socket.create_connection((host, port), timeout=timeout_s)
     except OSError as exc:
@@ -118,7 +181,13 @@ def read_kinematics(
     try:
         with sock:
             while kinematics is None or configuration is None:
-                remaining = deadline - time.monotonic()
+                now = time.monotonic()
+                if configuration is not None and kinematics_grace_s is not None:
+                    if grace_end is None:
+                        grace_end = min(now + kinematics_grace_s, deadline)
+                    if now >= grace_end:
+                        break  # no kinematics info in time: the caller goes without it
+                remaining = (deadline if grace_end is None else grace_end) - now
                 if remaining <= 0:
                     missing = ("version message" if version is None else "kinematics info"
                                if kinematics is None else "configuration data")  # fmt: skip
@@ -150,9 +219,9 @@ def read_kinematics(
                     kinematics = _kinematics(state, layout) or kinematics
     except WireError as exc:
         raise PrimaryClientError(str(exc), host, port) from None
-    if version is None:  # the loop ends only when all three were read
-        raise PrimaryClientError("no version message", host, port)
-    return ControllerKinematics(version, kinematics, configuration)
+    if version is None or configuration is None:  # the loop ends only once they were read
+        raise PrimaryClientError("no version message or configuration data", host, port)
+    return version, kinematics, configuration
 
 
 def _kinematics(state: RobotStateMessage, layout: PrimaryLayout) -> KinematicsInfo | None:

@@ -23,7 +23,7 @@ from typing import Any
 
 from drivers.errors import DriverError
 from drivers.record.run_recording import RunLog, now_ns, write_run_recording
-from drivers.stream.cell import CellSetup
+from drivers.stream.cell import CellSetup, check_arm
 from drivers.stream.preflight import CheckedTrajectory, JointLimits, check_run
 from drivers.stream.register_stream import stream_registers
 from drivers.stream.servoj_stream import stream_servoj
@@ -59,8 +59,9 @@ class RunOptions:
             until the stream starts, then ``("stream", samples sent, N)`` (for a program: the
             control periods since it started, its own movej included), ``("done", sent, N)``
             once at the end.
-        cell: the TCP and payload to set before moving (:mod:`drivers.stream.cell`); None or
-            a bare flange: nothing is set.
+        cell: the TCP and payload to set before moving, and the arm the plan is for, compared
+            with the robot's after the limit check unless ``force``
+            (:mod:`drivers.stream.cell`); None: nothing is set or compared.
     """
 
     way: str
@@ -114,6 +115,11 @@ def run_trajectory(host: str, traj: Trajectory, robot: RobotModel, limits: Joint
         run = check_run(traj, limits, options.controller, force=options.force)
         if run.limit_check_skipped:
             log.event("limit_check_skipped", "force: the limit check was skipped")
+            log.event("arm_check_skipped", "force: the robot's model and calibration were not "
+                      "compared with the plan's")  # fmt: skip
+        elif options.cell is not None:
+            plan_name = Path(str(options.metadata.get("trajectory", "the trajectory"))).name
+            check_arm(host, options.cell, plan_name)
         if options.modbus_port is not None:
             from drivers.record.modbus_monitor import ModbusMonitor
 
