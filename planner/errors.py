@@ -58,11 +58,15 @@ class UnreachablePoseError(PlannerError):
     Attributes:
         index: index of the pose in the key-pose list (0-based), or -1 for a sampled pose.
         reason: a short human-readable reason.
+        distance_m: how far out of reach the pose is, m (:func:`planner.reach.reach_shortfall`),
+            or nan when not measured.
     """
 
-    def __init__(self, message: str, *, index: int = -1, reason: str = "") -> None:
+    def __init__(self, message: str, *, index: int = -1, reason: str = "",
+                 distance_m: float = float("nan")) -> None:  # fmt: skip
         self.index = index
         self.reason = reason
+        self.distance_m = distance_m
         super().__init__(message)
 
 

@@ -33,6 +33,7 @@ from .ik import ALL_BRANCHES, Branch, ik_branch, ik_flags
 from .jerk import joint_jerk, pose_twist_jet
 from .kinematics import frame_chain, jacobian, jacobian_and_dot, jacobian_from_frames
 from .orientation import angular_rate_matrix, angular_rate_matrix_dot, from_matrix, to_matrix
+from .reach import reach_shortfall
 from .robot import RobotModel
 from .so3 import pose_rotvec_to_matrix, rotvec_to_matrix
 
@@ -388,13 +389,16 @@ def check_key_poses(
         sols = np.stack([ik_branch(robot, t[i], b) for b in branches])
         ok = np.all(np.isfinite(sols), axis=-1)
         if not np.any(ok):
+            short = reach_shortfall(robot, t[i])
+            how = (f" by {short.distance_m * 1e3:.1f} mm: {short.text}"
+                   if short.distance_m > 0 and len(branches) == 8 else "")  # fmt: skip
             raise UnreachablePoseError(
                 f"key pose {name} ({(key_poses[i, :3] * 1e3).round(2).tolist()} mm) is out of "
                 f"reach of the {robot.name}"
-                + ("" if len(branches) == 8 else " in the chosen IK branch"),
-                index=i,
-                reason="out of reach",
-            )
+                + ("" if len(branches) == 8 else " in the chosen IK branch") + how,
+                index=i, reason="out of reach",
+                distance_m=short.distance_m if how else float("nan"),
+            )  # fmt: skip
         sigma = np.linalg.svd(jacobian(robot, sols[ok]), compute_uv=False)[:, -1]
         if np.all(sigma < SINGULARITY_SIGMA):
             q = sols[ok][int(np.argmax(sigma))]
