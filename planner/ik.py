@@ -149,27 +149,37 @@ def refine(
     Returns joints (..., 6), radians, wrapped to (-pi, pi]; rows whose pose error is still above
     :data:`REFINE_TOLERANCE` (m, rad) after ``iterations`` steps, or that started as NaN, are NaN.
     """
-    target = np.asarray(flange_in_base, dtype=float)
-    q = np.array(q_start, dtype=float)
-    target = np.broadcast_to(target, q.shape[:-1] + (4, 4))
+    q_in = np.array(q_start, dtype=float)
+    shape = q_in.shape
+    target = np.broadcast_to(np.asarray(flange_in_base, dtype=float), shape[:-1] + (4, 4))
+    target = target.reshape(-1, 4, 4)
+    q = q_in.reshape(-1, 6)
     finite = np.all(np.isfinite(q), axis=-1)
-    q = np.where(finite[..., None], q, 0.0)
-    err = np.full(q.shape[:-1], np.inf)
+    q = np.where(finite[:, None], q, 0.0)
+    err = np.full(q.shape[0], np.inf)
+    # every row iterates until its own error is at rounding level, then leaves the active set
+    active = np.flatnonzero(finite)
     for _ in range(iterations):
-        frames = frame_chain(robot, q)
-        residual = _pose_residual(target, frames[..., 6, :, :])
-        err = np.max(np.abs(residual), axis=-1)
-        if np.all(err[finite] < REFINE_TOLERANCE * 1e-3):
+        if active.size == 0:
+            break
+        frames = frame_chain(robot, q[active])
+        residual = _pose_residual(target[active], frames[:, 6, :, :])
+        err[active] = np.max(np.abs(residual), axis=-1)
+        going = err[active] >= REFINE_TOLERANCE * 1e-3
+        active, frames, residual = active[going], frames[going], residual[going]
+        if active.size == 0:
             break
         jac = jacobian_from_frames(frames)
         # damped least squares, J^T (J J^T + mu^2 I)^-1 e: J^+ e away from singularities
         gram = jac @ np.swapaxes(jac, -1, -2) + REFINE_DAMPING**2 * np.eye(6)
-        q = q + np.einsum(
+        q[active] += np.einsum(
             "...ji,...j->...i", jac, np.linalg.solve(gram, residual[..., None])[..., 0]
         )
-    err = np.max(np.abs(_pose_residual(target, forward_kinematics(robot, q))), axis=-1)
+    if active.size:  # the rows still moving: their error after the last step
+        last = forward_kinematics(robot, q[active])
+        err[active] = np.max(np.abs(_pose_residual(target[active], last)), axis=-1)
     ok = finite & (err < REFINE_TOLERANCE)
-    return np.where(ok[..., None], _wrap(q), np.nan)
+    return np.where(ok[:, None], _wrap(q), np.nan).reshape(shape)
 
 
 def _pose_residual(target: FloatArray, current: FloatArray) -> FloatArray:

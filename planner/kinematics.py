@@ -69,20 +69,52 @@ def frame_chain(robot: RobotModel, q: ArrayLike) -> FloatArray:
     Frame 6 is the TCP (the flange times :attr:`RobotModel.tcp_in_flange`; the flange itself
     on a model without TCP). The TCP is rigid on link 6, so every Jacobian built from these
     frames is the TCP's."""
-    links = link_transforms(robot, q)
-    frames = np.empty(links.shape[:-3] + (7, 4, 4))
-    frames[..., 0, :, :] = np.eye(4)
-    for i in range(6):
-        frames[..., i + 1, :, :] = frames[..., i, :, :] @ links[..., i, :, :]
+    frames = _chain(robot, q, every_frame=True)
     if robot.has_tcp:
         frames[..., 6, :, :] = frames[..., 6, :, :] @ robot.tcp_in_flange
+    return frames
+
+
+def _chain(robot: RobotModel, q: ArrayLike, *, every_frame: bool) -> FloatArray:
+    """Frames 0..6 (..., 7, 4, 4) of the DH chain (frame 6 the flange), or with
+    ``every_frame=False`` the flange alone (..., 4, 4)."""
+    theta = _joints(q) + robot.theta_offset
+    ct, st = np.cos(theta), np.sin(theta)
+    lead = theta.shape[:-1]
+    frames = np.zeros(lead + ((7, 4, 4) if every_frame else (4, 4)))
+    frames[..., 3, 3] = 1.0
+    # F_{i+1} = F_i A_i column by column, A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha): with R's
+    # columns x, y, z, the new columns are x' = c x + s y, y' = cos(alpha) (-s x + c y) +
+    # sin(alpha) z, z' = sin(alpha) (s x - c y) + cos(alpha) z, and p' = p + a x' + d z
+    # (no 4x4 products; the constant bottom row is never multiplied)
+    eye = np.eye(3)
+    x, y, z = (np.broadcast_to(eye[:, k], lead + (3,)) for k in range(3))
+    p = np.zeros(lead + (3,))
+    if every_frame:
+        frames[..., 0, :3, :3] = eye
+    for i, (d, a, alpha) in enumerate(zip(robot.d, robot.a, robot.alpha, strict=True)):
+        c, s = ct[..., i, None], st[..., i, None]
+        ca, sa = float(np.cos(alpha)), float(np.sin(alpha))
+        x_new = c * x + s * y
+        perp = c * y - s * x
+        y_new = ca * perp + sa * z
+        z_new = ca * z - sa * perp
+        p = p + a * x_new + d * z
+        x, y, z = x_new, y_new, z_new
+        if every_frame:
+            out = frames[..., i + 1, :3, :]
+            out[..., 0], out[..., 1], out[..., 2], out[..., 3] = x, y, z, p
+    if not every_frame:
+        out = frames[..., :3, :]
+        out[..., 0], out[..., 1], out[..., 2], out[..., 3] = x, y, z, p
     return frames
 
 
 def forward_kinematics(robot: RobotModel, q: ArrayLike) -> FloatArray:
     """TCP pose (the flange's on a model without TCP) in the base frame for joints ``q``
     (..., 6) rad -> (..., 4, 4), metres."""
-    return frame_chain(robot, q)[..., 6, :, :]
+    flange = _chain(robot, q, every_frame=False)
+    return flange @ robot.tcp_in_flange if robot.has_tcp else flange
 
 
 def tcp_pose_rotvec(robot: RobotModel, q: ArrayLike) -> FloatArray:
