@@ -76,8 +76,8 @@ def bench_ik(n: int, repeat: int) -> None:
               f"{err:.1e} |")  # fmt: skip
 
 
-CELL_JOINTS_DEG = [[0, -90, 90, -90, -90, 0], [20, -80, 80, -90, -90, 10],
-                   [40, -70, 90, -110, -90, 20], [60, -90, 100, -100, -90, 30]]  # fmt: skip
+CELL_JOINTS_DEG = [[-30, -110, 110, -90, 90, 0], [0, -100, 100, -100, 90, 20],
+                   [30, -90, 110, -110, 90, 40], [60, -100, 120, -100, 90, 60]]  # fmt: skip
 
 
 def cell_scenario(model: str, calibrated: bool):  # type: ignore[no-untyped-def]
