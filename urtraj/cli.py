@@ -4,7 +4,9 @@ Each subcommand lives in its own module ``urtraj/<name>_command.py`` with two fu
 ``add_parser(subparsers)`` (argument definitions only, no heavy imports) and
 ``run(args) -> int``, which calls one library function (``urtraj.planning``,
 ``urtraj.exporting``, ``urtraj.streaming``, ``urtraj.comparison``, ``urtraj.demo``,
-``urtraj.bench``) and prints; no command module imports another. Exit codes: 0 done, 1 a comparison
+``urtraj.bench``) and prints; no command module imports another. A command's module is
+imported only when that command runs (or its ``--help`` is asked for): ``urtraj --help`` lists
+the commands from :data:`SUMMARIES` and imports none of them. Exit codes: 0 done, 1 a comparison
 outside its thresholds, 2 bad input (one line on stderr, no traceback), 3 infeasible trajectory or
 refused by a limit check, 4 the controller or the connection failed, 130 interrupted.
 
@@ -19,7 +21,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 from planner.errors import InfeasibleTrajectoryError, PlannerError
 
@@ -38,26 +40,44 @@ COMMANDS: dict[str, str] = {
     "calibration": "urtraj.calibration_command",
 }
 
+#: subcommand -> its one-line summary in ``urtraj --help``: the ``help=`` its module's
+#: ``add_parser`` gives (tests/test_startup.py holds the two equal), kept here so that the
+#: listing imports no command module (their imports reach numpy, scipy and urscript).
+SUMMARIES: dict[str, str] = {
+    "mock": "run the mock UR controller (see urtraj mock --help)",
+    "plan": "plan a time-optimal trajectory for a scenario",
+    "export": "write URScript programs",
+    "stream": "stream a trajectory to a UR controller (or the mock)",
+    "compare": "compare a trajectory with a run's recording",
+    "demo": "plan the paper scenario and run it 3 ways on the mock",
+    "report": "write one HTML page: the arm in 3-D, plots, recordings",
+    "bench": "print benchmark figures",
+    "calibration": "read the arm calibration (DH) from a controller",
+}
 
-def _parser() -> argparse.ArgumentParser:
+
+def _parser(load: Collection[str] = ()) -> argparse.ArgumentParser:
+    """The ``urtraj`` parser with the real sub-parsers of the commands in ``load`` (their
+    modules imported) and a placeholder, listed with its summary, for every other command."""
     parser = argparse.ArgumentParser(
         prog="urtraj",
         description="Time-optimal UR trajectories: plan, export URScript, stream, mock, compare.",
     )
     parser.add_argument("--version", action="version", version=f"urtraj {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    sub.add_parser(
-        "mock", help="run the mock UR controller (see urtraj mock --help)", add_help=False
-    )
-    for module in COMMANDS.values():
-        try:
-            mod = importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name != module:
-                raise
-            continue  # a subcommand still being built
-        mod.add_parser(sub)
+    sub.add_parser("mock", help=SUMMARIES["mock"], add_help=False)
+    for name, module in COMMANDS.items():
+        if name in load:
+            importlib.import_module(module).add_parser(sub)
+        else:
+            sub.add_parser(name, help=SUMMARIES[name], add_help=False)
     return parser
+
+
+def _command(args: Sequence[str]) -> str | None:
+    """The subcommand named on the command line: its first word that is no option (the
+    top-level options, ``--help`` and ``--version``, take no value)."""
+    return next((a for a in args if not a.startswith("-")), None)
 
 
 def _error(exc: Exception) -> None:
@@ -73,7 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from mocks.cli import main as mock_main
 
         return mock_main(args_list[1:])
-    parser = _parser()
+    parser = _parser({c} if (c := _command(args_list)) in COMMANDS else ())
     try:
         args = parser.parse_args(args_list)
     except SystemExit as exc:  # argparse printed its one-line usage error (or --help)

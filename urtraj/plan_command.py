@@ -7,12 +7,15 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from typing import TYPE_CHECKING
 
 from planner.controllers import CONTROL_RATES_HZ
 from planner.errors import PlannerError
-from planner.plan import PlanOptions, PlanResult
 
 from .errors import EXIT_OK, EXIT_REFUSED, UserError
+
+if TYPE_CHECKING:
+    from planner.plan import PlanResult
 
 
 def parse_intervals(text: str) -> tuple[float, ...]:
@@ -90,6 +93,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
 
 def run(args: argparse.Namespace) -> int:
     """Run ``urtraj plan`` with parsed arguments; returns the exit code."""
+    from planner.plan import PlanOptions
+
     from .planning import plan_to_files
     from .progress import Progress
 

@@ -1,0 +1,88 @@
+"""Start-up cost of the command line: what ``urtraj --help`` and ``urtraj plan`` import.
+
+The commands run in a fresh interpreter with ``-X importtime``, which names every module the
+process imports (once, when it is first imported), so the assertions see the whole process,
+not what one test module happened to import before.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from urtraj.cli import COMMANDS, SUMMARIES, _parser
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: never needed to list the commands or to plan a scenario into files
+HEAVY = ("matplotlib", "mcap", "pymodbus", "rtde_control", "rtde_receive", "rtde_io",
+         "websockets", "tqdm", "pinocchio", "distributed", "dask", "PIL")  # fmt: skip
+
+
+def _imported(args: list[str], cwd: Path) -> set[str]:
+    """Top-level names of every module ``python -m urtraj.cli ARGS`` imports."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "urtraj.cli", *args],
+        cwd=cwd, env=env, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    names = set()
+    for line in proc.stderr.splitlines():
+        if line.startswith("import time:") and line.count("|") == 2:
+            name = line.rsplit("|", 1)[1].strip()
+            if name != "package":  # the header line
+                names.add(name.split(".")[0])
+    assert "urtraj" in names  # the parse saw the imports
+    return names
+
+
+def test_help_imports_no_command_module_nor_numpy(tmp_path: Path) -> None:
+    names = _imported(["--help"], tmp_path)
+    assert not names & {*HEAVY, "numpy", "scipy", "urscript", "drivers", "mocks"}, names
+
+
+def test_help_imports_only_the_cli_modules(tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    code = ("import sys, contextlib, io\nfrom urtraj.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n    main(['--help'])\n"
+            "print(' '.join(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('urtraj', 'planner', 'urscript', 'drivers', 'mocks'))))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=60, check=True).stdout  # fmt: skip
+    assert set(out.split()) == {"urtraj", "urtraj.cli", "urtraj.errors", "planner",
+                                "planner.errors"}, out  # fmt: skip
+
+
+def test_plan_imports_nothing_heavy(tmp_path: Path) -> None:
+    out = tmp_path / "paper.csv"
+    names = _imported(["plan", "paper", "--quiet", "--out", str(out)], tmp_path)
+    assert out.is_file()
+    assert not names & set(HEAVY), sorted(names & set(HEAVY))
+    assert not names & {"urscript", "mocks"}, names
+
+
+def _summaries(parser: argparse.ArgumentParser) -> dict[str, str]:
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return {a.dest: str(a.help) for a in sub._choices_actions}
+
+
+def test_help_summaries_are_the_real_parsers_help() -> None:
+    real = _summaries(_parser(COMMANDS))  # every command module imported
+    assert real == SUMMARIES
+    assert list(real) == ["mock", *COMMANDS]
+    assert _summaries(_parser()) == SUMMARIES
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_each_command_parses_with_only_its_own_module(command: str) -> None:
+    parser = _parser({command})
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    real = sub.choices[command]
+    assert real.add_help  # the real parser, not the placeholder of the listing
+    assert all(not sub.choices[c].add_help for c in COMMANDS if c != command)
