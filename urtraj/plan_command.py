@@ -1,6 +1,8 @@
 """``urtraj plan``: plan a scenario and write the trajectory, its sidecar, summary and figures.
 
-The work is :func:`urtraj.planning.plan_to_files`; this module parses and prints."""
+The work is :func:`urtraj.planning.plan_to_files`; this module parses and prints. With
+``--out-dir DIR`` it plans a batch of scenarios (:mod:`urtraj.batch`): in this process, in a
+pool of ``--jobs N`` processes, or on a Dask cluster (``--dask ADDRESS``)."""
 
 from __future__ import annotations
 
@@ -15,7 +17,21 @@ from planner.errors import PlannerError
 from .errors import EXIT_OK, EXIT_REFUSED, UserError
 
 if TYPE_CHECKING:
-    from planner.plan import PlanResult
+    from planner.plan import PlanOptions, PlanResult
+
+
+BATCH_EPILOG = """\
+batch: urtraj plan A.toml B.toml paper --out-dir DIR [--jobs N | --dask ADDRESS] plans every
+scenario with the same options. NAME is the file's stem (a bundled scenario: its name);
+names that collide (ignoring case) get the scenario's position appended: cell-1, cell-3.
+Every plan's files are written atomically as it ends; DIR/batch.csv (scenario, T, binding
+constraint, evaluations, wall time, exit code, message) is written once all have ended, and
+the table is printed. A failing scenario does not stop the others. Exit code: the highest of
+the scenarios' codes (0 ok < 2 bad input < 3 refused/infeasible < 4 cluster connection);
+130 when interrupted (the plans already written stay, no batch.csv). --jobs 0, a missing
+scenario file, --out-dir that is a file: exit 2 before any plan. A Dask scheduler that does
+not answer within --dask-timeout-s: exit 4.
+"""
 
 
 def parse_intervals(text: str) -> tuple[float, ...]:
@@ -42,8 +58,12 @@ def parse_intervals(text: str) -> tuple[float, ...]:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Define ``urtraj plan``."""
-    p = sub.add_parser("plan", help="plan a time-optimal trajectory for a scenario")
-    p.add_argument("scenario", help="scenario TOML file or bundled name (e.g. paper)")
+    p = sub.add_parser("plan", help="plan a time-optimal trajectory for a scenario",
+                       epilog=BATCH_EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("scenario", nargs="+", metavar="SCENARIO",
+                   help="scenario TOML file or bundled name (e.g. paper); several: a batch, "
+                   "with --out-dir")  # fmt: skip
     p.add_argument("--optimizer", choices=("exact", "ga", "smooth"), default="exact")
     p.add_argument(
         "--degree",
@@ -89,6 +109,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     )  # fmt: skip
     p.add_argument("--quiet", action="store_true",
                    help="print nothing but errors (and no progress bars)")  # fmt: skip
+    b = p.add_argument_group("batch (several scenarios)")
+    b.add_argument("--out-dir", metavar="DIR",
+                   help="plan every SCENARIO into DIR: NAME.csv, NAME.meta.json, "
+                   "NAME.summary.json each, and the table batch.csv")  # fmt: skip
+    b.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="plan in N processes at once (default 1: one after the other, in "
+                   "this process)")  # fmt: skip
+    b.add_argument("--dask", metavar="ADDRESS", default=None,
+                   help="plan on the Dask cluster whose scheduler is at ADDRESS, e.g. "
+                   "tcp://10.0.0.5:8786 (needs urtraj[dask] here and on the workers)")  # fmt: skip
+    b.add_argument("--dask-timeout-s", type=float, default=10.0, metavar="S",
+                   help="longest wait for the Dask scheduler to answer, s "
+                   "(default 10)")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -113,10 +146,17 @@ def run(args: argparse.Namespace) -> int:
         )
     except PlannerError as exc:
         raise UserError(str(exc)) from None
+    if args.out_dir is not None:
+        return _run_batch(args, options)
+    if len(args.scenario) > 1:
+        raise UserError(f"{len(args.scenario)} scenarios given: a batch needs --out-dir DIR "
+                        "for their files")  # fmt: skip
+    if args.jobs is not None or args.dask is not None:
+        raise UserError("--jobs and --dask plan a batch: give --out-dir DIR")
     bars = Progress(quiet=args.quiet)
     try:
         outcome = plan_to_files(
-            args.scenario, options, out=args.out, summary=args.summary, figures=args.figures,
+            args.scenario[0], options, out=args.out, summary=args.summary, figures=args.figures,
             allow_infeasible=args.allow_infeasible, progress=bars.plan_callback(),
             calibration=args.calibration,
         )  # fmt: skip
@@ -132,6 +172,47 @@ def run(args: argparse.Namespace) -> int:
               + ("" if written else "; no trajectory written"), file=sys.stderr)  # fmt: skip
         return EXIT_REFUSED
     return EXIT_OK
+
+
+def _run_batch(args: argparse.Namespace, options: PlanOptions) -> int:
+    """``urtraj plan A B ... --out-dir DIR``: plan every scenario, print the table."""
+    from .batch import TABLE_NAME, check_batch_inputs, exit_code, load_jobs, run_batch, table_lines
+    from .progress import Progress
+
+    if args.out or args.summary or args.figures:
+        raise UserError("--out, --summary and --figures name one plan's files: with --out-dir "
+                        "every plan's files go into DIR")  # fmt: skip
+    if args.jobs is not None and args.jobs < 1:
+        raise UserError(f"--jobs must be at least 1 process, got {args.jobs}")
+    if args.dask is not None and args.jobs is not None:
+        raise UserError("--jobs and --dask exclude each other (the cluster's workers plan in "
+                        "parallel)")  # fmt: skip
+    if not args.dask_timeout_s > 0:
+        raise UserError(f"--dask-timeout-s must be > 0 s, got {args.dask_timeout_s} s")
+    folder = check_batch_inputs(args.scenario, args.out_dir)
+    client = None
+    if args.dask is not None:  # before any plan: exit 4 at once when it does not answer
+        from .batch_dask import connect
+
+        client = connect(args.dask, args.dask_timeout_s)
+    bars = Progress(quiet=args.quiet)
+    count = bars.count_callback(len(args.scenario), "plans", "plan")
+    try:
+        jobs = load_jobs(args.scenario, options, allow_infeasible=args.allow_infeasible,
+                         calibration=args.calibration)  # fmt: skip
+        rows = run_batch(jobs, folder, workers=args.jobs or 1, dask_client=client,
+                         on_row=None if count is None else lambda r: count(r.name))  # fmt: skip
+    finally:
+        bars.close()
+        if client is not None:
+            client.close()
+    if not args.quiet:
+        print("\n".join(table_lines(rows)))
+        print(f"table: {folder / TABLE_NAME}")
+    for row in rows:
+        if row.code:
+            print(f"urtraj: {row.name}: {row.message}", file=sys.stderr)
+    return exit_code(rows)
 
 
 def _print(result: PlanResult) -> None:

@@ -10,6 +10,8 @@ Planner errors become :class:`UserError`: exit 2 for bad input, 3 for an infeasi
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,6 +22,9 @@ if TYPE_CHECKING:
     from collections.abc import Callable
 
     from planner.plan import PlanOptions, PlanResult
+    from planner.scenario import Scenario
+
+    from .files import Text
 
     PlanProgress = Callable[[str, int, int, float], None]
 
@@ -74,34 +79,14 @@ def plan_to_files(scenario: str, options: PlanOptions, *, out: str | Path | None
     ``calibration``: a calibration file (``urtraj calibration``'s format) that replaces the
     scenario's ``[robot] calibration``.
     """
-    from planner.errors import InfeasibleTrajectoryError, PlannerError
-    from planner.plan import plan
-    from planner.scenario import load_scenario
+    from .files import atomic_write_files
 
-    from .files import Text, atomic_write_files, json_text
-    from .sidecar import sidecar_content, sidecar_path
-
-    try:
-        loaded = load_scenario(str(scenario))
-        if calibration is not None:
-            from planner.calibration import read_calibration
-            from planner.scenario import with_calibration
-
-            loaded = with_calibration(loaded, read_calibration(calibration), str(calibration))
-        result = plan(loaded, options, progress=progress)
-    except InfeasibleTrajectoryError as exc:
-        raise UserError(str(exc), EXIT_REFUSED) from None
-    except PlannerError as exc:
-        raise UserError(str(exc)) from None
+    loaded = load_plan_scenario(scenario, calibration)
+    result = plan_loaded(loaded, options, progress=progress)
     write_traj = result.feasible or allow_infeasible
     # summary, trajectory and sidecar are written together: all of them or none
-    outputs: list[tuple[str | Path, Text]] = []
-    if summary:
-        outputs.append((summary, json_text(result.summary())))
-    if out and write_traj:
-        outputs.append((out, result.trajectory.csv_chunks()))
-        outputs.append((sidecar_path(out), json_text(sidecar_content(result))))
-    atomic_write_files(outputs)
+    atomic_write_files(plan_outputs(result, out=out, summary=summary,
+                                    allow_infeasible=allow_infeasible))  # fmt: skip
     if figures and write_traj:
         from .figures import write_figures
 
@@ -110,3 +95,63 @@ def plan_to_files(scenario: str, options: PlanOptions, *, out: str | Path | None
 
     miss = nominal_key_pose_miss_m(result.scenario, result.branch)
     return PlanOutcome(result, bool(out) and write_traj, tuple(float(v) for v in miss))
+
+
+@contextmanager
+def planner_errors_as_user_errors() -> Iterator[None]:
+    """Turn the planner's errors into :class:`UserError`: exit 3 for an infeasible request,
+    exit 2 for any other (bad input: scenario, options, sizes)."""
+    from planner.errors import InfeasibleTrajectoryError, PlannerError
+
+    try:
+        yield
+    except InfeasibleTrajectoryError as exc:
+        raise UserError(str(exc), EXIT_REFUSED) from None
+    except PlannerError as exc:
+        raise UserError(str(exc)) from None
+
+
+def load_plan_scenario(scenario: str, calibration: str | Path | None = None) -> Scenario:
+    """The scenario ``urtraj plan`` plans: a TOML path or a bundled name, with the calibration
+    file ``calibration`` (if given) replacing its ``[robot] calibration``.
+
+    Raises:
+        UserError: the scenario or the calibration cannot be read or is invalid (exit 2).
+    """
+    from planner.scenario import load_scenario
+
+    with planner_errors_as_user_errors():
+        loaded = load_scenario(str(scenario))
+        if calibration is not None:
+            from planner.calibration import read_calibration
+            from planner.scenario import with_calibration
+
+            loaded = with_calibration(loaded, read_calibration(calibration), str(calibration))
+    return loaded
+
+
+def plan_loaded(loaded: Scenario, options: PlanOptions, *,
+                progress: PlanProgress | None = None) -> PlanResult:  # fmt: skip
+    """Plan a loaded scenario; the planner's errors become :class:`UserError` (exit 2, or 3
+    for an infeasible request). An infeasible result is returned, not raised."""
+    from planner.plan import plan
+
+    with planner_errors_as_user_errors():
+        return plan(loaded, options, progress=progress)
+
+
+def plan_outputs(result: PlanResult, *, out: str | Path | None, summary: str | Path | None,
+                 allow_infeasible: bool) -> list[tuple[str | Path, Text]]:  # fmt: skip
+    """The files of a plan, (path, text), to be written together: the summary JSON (when
+    ``summary``), the trajectory CSV and its sidecar (when ``out`` and the plan is feasible or
+    ``allow_infeasible``). The CSV's text is a generator of chunks (bounded memory)."""
+    from .files import json_text
+    from .sidecar import sidecar_content, sidecar_path
+
+    outputs: list[tuple[str | Path, Text]] = []
+    if summary:
+        outputs.append((summary, json_text(result.summary())))
+    if out and (result.feasible or allow_infeasible):
+        outputs.append((out, result.trajectory.csv_chunks()))
+        outputs.append((sidecar_path(out), json_text(sidecar_content(result))))
+    return outputs

@@ -6,7 +6,8 @@ callbacks of the lower layers into bars: :meth:`Progress.plan_callback` for
 :func:`planner.plan.plan` (one bar per optimizer stage: iterations or generations and the
 best duration so far), :meth:`Progress.stream_callback` for
 :func:`drivers.stream.runner.run_trajectory` (approach, then samples sent) and
-:meth:`Progress.steps` for a sequence of named steps (``urtraj demo``).
+:meth:`Progress.steps` for a sequence of named steps (``urtraj demo``) and
+:meth:`Progress.count_callback` for things that end in any order (a batch's plans).
 """
 
 from __future__ import annotations
@@ -110,6 +111,21 @@ class Progress:
             bar.update(done - bar.n)
             if phase == "done":
                 self._close(key)
+
+        return update
+
+    def count_callback(self, total: int, desc: str, unit: str) -> Callable[[str], None] | None:
+        """A bar over ``total`` things done in any order (``urtraj plan --out-dir``'s plans):
+        call it with a thing's name as each one ends (None when disabled)."""
+        if not self.enabled:
+            return None
+
+        def update(name: str) -> None:
+            bar = self._bar(f"count:{desc}", total=total, desc=desc, unit=unit)
+            bar.set_postfix_str(name, refresh=False)
+            bar.update(1)
+            if bar.n >= total:
+                self._close(f"count:{desc}")
 
         return update
 
