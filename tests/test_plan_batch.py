@@ -17,6 +17,7 @@ import pytest
 
 from planner.scenario import bundled_scenarios
 from tests.mockproc import TIMEOUT_UNIT_S
+from urtraj import batch
 from urtraj.batch import TABLE_COLUMNS, TABLE_NAME, batch_names
 from urtraj.cli import main
 
@@ -68,9 +69,15 @@ def _assert_same_plans(batch: Path, alone: Path, names: tuple[str, ...]) -> None
         assert int(rows[name]["evaluations"]) == summary["evaluations"]
 
 
+@pytest.mark.parametrize("start", ["default", "spawn"])
 def test_batch_in_a_pool_plans_what_each_plan_alone_does(
-    alone: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+    start: str, alone: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    """Planned by pool workers (forkserver here, or spawn as on macOS and Windows): the same
+    bytes as each plan alone."""
+    if start == "spawn":
+        monkeypatch.setattr(batch, "_start_method", lambda: "spawn")
     assert set(BUNDLED) <= set(bundled_scenarios())
     code = main(["plan", *BUNDLED, "--out-dir", str(tmp_path), "--jobs", "2"])
     assert code == 0
@@ -222,33 +229,28 @@ def test_a_dask_scheduler_that_does_not_answer_is_exit_4(tmp_path: Path) -> None
     assert not any((tmp_path / "o").iterdir())
 
 
-def _children(pid: int) -> list[int]:
-    out: list[int] = []
-    for task in Path(f"/proc/{pid}/task").glob("*/children"):
-        out += [int(p) for p in task.read_text().split()]
-    return out
-
-
-@pytest.mark.parametrize(("jobs", "to"), [("2", "group"), ("2", "parent"), ("1", "parent")])
-def test_ctrl_c_cancels_the_batch(jobs: str, to: str, tmp_path: Path) -> None:
-    """SIGINT to the process group (a terminal's Ctrl-C) or to the command alone: exit 130 at
-    once, every plan written is complete, no table, no process left behind."""
+@pytest.mark.parametrize(
+    ("jobs", "to", "after_s"),
+    [("2", "group", 0.5), ("2", "group", 2.5), ("2", "parent", 2.5), ("1", "parent", 1.5)],
+)
+def test_ctrl_c_cancels_the_batch(jobs: str, to: str, after_s: float, tmp_path: Path) -> None:
+    """SIGINT to the process group (a terminal's Ctrl-C) or to the command alone, while the
+    pool starts or while it plans: exit 130 at once, every plan written is complete, no table,
+    no process left behind."""
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "urtraj.cli", "plan", "paper-smooth", "paper-smooth",
-         "paper-smooth", "--optimizer", "smooth", "--out-dir", str(out), "--jobs", jobs],
+        [sys.executable, "-m", "urtraj.cli", "plan", *["paper-smooth"] * 12,
+         "--optimizer", "smooth", "--out-dir", str(out), "--jobs", jobs],
         env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True,
     )  # fmt: skip
     try:
-        # each smooth plan takes seconds: wait until the batch is under way (the pool's
-        # workers exist, or, planning in-process, the first plan started), then interrupt
+        # 12 smooth plans take many seconds: once the output folder is made (the inputs are
+        # checked), interrupt the batch while it loads, starts the pool or plans
         deadline = time.monotonic() + 6 * TIMEOUT_UNIT_S
-        while time.monotonic() < deadline and proc.poll() is None:
-            if (len(_children(proc.pid)) >= 2) if jobs != "1" else out.is_dir():
-                break
-            time.sleep(0.05)
-        time.sleep(0.5)
+        while time.monotonic() < deadline and proc.poll() is None and not out.is_dir():
+            time.sleep(0.02)
+        time.sleep(after_s)
         assert proc.poll() is None, "the batch ended before the interrupt"
         if to == "group":
             os.killpg(proc.pid, signal.SIGINT)

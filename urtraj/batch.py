@@ -30,7 +30,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -221,7 +221,7 @@ _CANCELLED: Any = None
 
 
 def _worker_init(pids: Any, cancelled: Any) -> None:
-    """Initializer of a pool worker (started with SIGINT ignored, see :func:`_run_local`):
+    """Initializer of a pool worker (started with SIGINT ignored, see :func:`_sigint_ignored`):
     report its pid, take SIGINT only while planning, skip every job once cancelled."""
     global _CANCELLED
     _CANCELLED = cancelled
@@ -245,11 +245,23 @@ def _pool_plan_job(job: BatchJob) -> BatchRow:
         _PLANNING = False
 
 
+def _start_method() -> str:
+    """``forkserver`` where there is one (POSIX): a clean process that has imported the
+    planner once forks every worker, instead of each worker importing it again (about 1 s of
+    CPU each); else ``spawn``. Never ``fork``: this process may run threads. Either way a job
+    travels pickled, so the workers depend on nothing this process did after it started."""
+    import multiprocessing
+
+    methods = multiprocessing.get_all_start_methods()
+    return "forkserver" if "forkserver" in methods else "spawn"
+
+
 @contextmanager
 def _sigint_ignored() -> Iterator[None]:
-    """SIGINT ignored while the pool's processes are started: they inherit it, so a Ctrl-C
-    never hits one in its start-up (a traceback, and a broken pool); :func:`_worker_init`
-    then takes SIGINT over. (A Ctrl-C in these milliseconds is lost.)"""
+    """SIGINT ignored while a pool process is started (a fork and an exec: about a
+    millisecond): it inherits that, so a Ctrl-C never hits a worker in its start-up (a
+    traceback and a broken pool); :func:`_worker_init` then takes SIGINT over. (A blocked
+    SIGINT would not be lost, but the mask is not inherited; a Ctrl-C in that millisecond is.)"""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -280,16 +292,27 @@ def _run_local(jobs: Sequence[BatchJob], workers: int,
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    ctx = multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context(_start_method())
+    forkserver = ctx.get_start_method() == "forkserver"
+    if forkserver:  # its workers start with these imported
+        ctx.set_forkserver_preload(["urtraj.batch", "planner.plan"])
     pids, cancelled = ctx.SimpleQueue(), ctx.Event()
     pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx,
                                initializer=_worker_init, initargs=(pids, cancelled))  # fmt: skip
+    futures: dict[Future[BatchRow], BatchJob] = {}
     with pool:
-        with _sigint_ignored():  # every worker is started by the first submits
-            futures: dict[Future[BatchRow], BatchJob] = {
-                pool.submit(_pool_plan_job, job): job for job in jobs
-            }
         try:
+            # a Ctrl-C never cuts a worker's start in two (the pool would not know a worker
+            # the forkserver makes): it is raised once every worker is started
+            with _sigint_deferred():
+                if forkserver:  # it, and every worker it forks, start with SIGINT ignored
+                    from multiprocessing import forkserver as server
+
+                    with _sigint_ignored():
+                        server.ensure_running()
+                for job in jobs:  # a spawned worker is started by one of the first submits
+                    with nullcontext() if forkserver else _sigint_ignored():
+                        futures[pool.submit(_pool_plan_job, job)] = job
             for fut in as_completed(futures):
                 failure = fut.exception()
                 if isinstance(failure, KeyboardInterrupt):
@@ -310,8 +333,9 @@ def _run_local(jobs: Sequence[BatchJob], workers: int,
 
 @contextmanager
 def _sigint_deferred() -> Iterator[None]:
-    """Hold a SIGINT back while a plan's files are put in place: it raises
-    :class:`KeyboardInterrupt` on exit instead (only the main thread can take signals)."""
+    """Hold a SIGINT back (while a plan's files are put in place, while the pool's workers
+    start): it raises :class:`KeyboardInterrupt` on exit instead (only the main thread can
+    take signals)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
