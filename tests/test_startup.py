@@ -86,3 +86,28 @@ def test_each_command_parses_with_only_its_own_module(command: str) -> None:
     real = sub.choices[command]
     assert real.add_help  # the real parser, not the placeholder of the listing
     assert all(not sub.choices[c].add_help for c in COMMANDS if c != command)
+
+
+@pytest.fixture(scope="module")
+def paper_csv(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from urtraj.cli import main
+
+    out = tmp_path_factory.mktemp("startup") / "paper.csv"
+    assert main(["plan", "paper", "--quiet", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize(
+    ("args", "allowed"),
+    [
+        (["export", "urscript", "{csv}", "--controller", "cb3", "--out", "p.script"], ()),
+        (["export", "rtde-program", "--controller", "cb3", "--out", "r.script"], ()),
+        (["report", "{csv}", "--out", "r.html", "--quiet"], ("pinocchio",)),  # the arm's URDF
+    ],
+    ids=["export-urscript", "export-rtde-program", "report-without-recordings"],
+)
+def test_other_commands_import_only_what_they_use(
+    args: list[str], allowed: tuple[str, ...], paper_csv: Path, tmp_path: Path
+) -> None:
+    names = _imported([str(paper_csv) if a == "{csv}" else a for a in args], tmp_path)
+    assert not names & (set(HEAVY) - set(allowed)), sorted(names & set(HEAVY))

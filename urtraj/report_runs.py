@@ -20,7 +20,6 @@ from numpy.typing import NDArray
 from drivers.analysis.compare import align, compare, load_run
 from drivers.errors import DriverError
 from drivers.wire.errors import WireError
-from drivers.wire.mcap_reader import read_messages
 from drivers.wire.mcap_records import EVENTS_TOPIC, EventLevel
 from planner.robot import RobotModel
 from planner.trajectory import Trajectory
@@ -79,6 +78,8 @@ def _event_messages(path: str, _mtime_ns: int, _size: int) -> tuple[tuple[int, i
     """(monotonic ns, level, name, message) of every ``/events`` message of a file (monotonic
     times, the clock of the commands and run windows they are placed among); cached by
     path, modification time and size (the demo shows three windows of one recording)."""
+    from drivers.wire.mcap_reader import read_messages  # mcap: only when there is a recording
+
     try:
         rec = read_messages(path, [EVENTS_TOPIC])
     except (OSError, WireError, ValueError) as exc:
