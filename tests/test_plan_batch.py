@@ -167,6 +167,7 @@ def test_batch_names_are_unique_and_stable() -> None:
             "--jobs must be at least 1 process, got 0",
         ),
         (["paper", "--out-dir", "{file}"], "is a file, not a folder"),
+        (["paper", "--out-dir", "{file}/sub"], "cannot create it"),
         (["paper", "paper-tool"], "2 scenarios given: a batch needs --out-dir DIR"),
         (["paper", "--jobs", "2"], "--jobs and --dask plan a batch"),
         (["paper", "--out-dir", "{out}", "--out", "x.csv"], "--out, --summary and --figures"),
@@ -182,7 +183,9 @@ def test_bad_batch_input_is_one_line_and_exit_2_before_any_plan(
     file.write_text("", encoding="utf-8")
     out = tmp_path / "out"
     fill = {"{out}": str(out), "{file}": str(file), "{tmp}": str(tmp_path)}
-    assert main(["plan", *[fill.get(a, a) for a in args]]) == 2
+    argv = [a.replace("{file}", str(file)) if a.startswith("{file}") else fill.get(a, a)
+            for a in args]  # fmt: skip
+    assert main(["plan", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("urtraj: error: ") and needle in err[0], err
     assert not out.exists() or not any(out.iterdir())  # nothing planned
@@ -226,7 +229,7 @@ def test_a_dask_scheduler_that_does_not_answer_is_exit_4(tmp_path: Path) -> None
     err = proc.stderr.strip().splitlines()
     assert len(err) == 1 and f"cannot reach the Dask scheduler at {address} within 1 s" in err[0]
     assert time.monotonic() - t0 < 4 * TIMEOUT_UNIT_S
-    assert not any((tmp_path / "o").iterdir())
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize(

@@ -139,7 +139,8 @@ def batch_names(specs: Sequence[str]) -> list[str]:
 
 def check_batch_inputs(specs: Sequence[str], out_dir: str | Path) -> Path:
     """Refuse a batch that cannot run, before any work: a scenario that is neither a file nor
-    a bundled name, an output folder that is a file or cannot be created. Returns the folder.
+    a bundled name, an output folder that is a file. Returns the folder (not created yet:
+    :func:`make_out_dir`).
 
     Raises:
         UserError: one line naming the value (exit 2).
@@ -157,11 +158,20 @@ def check_batch_inputs(specs: Sequence[str], out_dir: str | Path) -> Path:
     folder = Path(out_dir)
     if folder.exists() and not folder.is_dir():
         raise UserError(f"--out-dir {out_dir!r} is a file, not a folder")
+    return folder
+
+
+def make_out_dir(folder: Path) -> None:
+    """Create the output folder (and its parents) if need be.
+
+    Raises:
+        UserError: it cannot be created (exit 2), e.g. a parent is a file or read-only.
+    """
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UserError(f"--out-dir {out_dir!r}: cannot create it: {exc.strerror or exc}") from None
-    return folder
+        raise UserError(f"--out-dir {str(folder)!r}: cannot create it: "
+                        f"{exc.strerror or exc}") from None  # fmt: skip
 
 
 def load_jobs(specs: Sequence[str], options: PlanOptions, *, allow_infeasible: bool = False,

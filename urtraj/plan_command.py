@@ -176,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_batch(args: argparse.Namespace, options: PlanOptions) -> int:
     """``urtraj plan A B ... --out-dir DIR``: plan every scenario, print the table."""
-    from .batch import TABLE_NAME, check_batch_inputs, exit_code, load_jobs, run_batch, table_lines
+    from . import batch
     from .progress import Progress
 
     if args.out or args.summary or args.figures:
@@ -189,7 +189,7 @@ def _run_batch(args: argparse.Namespace, options: PlanOptions) -> int:
                         "parallel)")  # fmt: skip
     if not args.dask_timeout_s > 0:
         raise UserError(f"--dask-timeout-s must be > 0 s, got {args.dask_timeout_s} s")
-    folder = check_batch_inputs(args.scenario, args.out_dir)
+    folder = batch.check_batch_inputs(args.scenario, args.out_dir)
     client = None
     if args.dask is not None:  # before any plan: exit 4 at once when it does not answer
         from .batch_dask import connect
@@ -197,22 +197,24 @@ def _run_batch(args: argparse.Namespace, options: PlanOptions) -> int:
         client = connect(args.dask, args.dask_timeout_s)
     bars = Progress(quiet=args.quiet)
     count = bars.count_callback(len(args.scenario), "plans", "plan")
+    on_row = None if count is None else lambda row: count(row.name)
     try:
-        jobs = load_jobs(args.scenario, options, allow_infeasible=args.allow_infeasible,
-                         calibration=args.calibration)  # fmt: skip
-        rows = run_batch(jobs, folder, workers=args.jobs or 1, dask_client=client,
-                         on_row=None if count is None else lambda r: count(r.name))  # fmt: skip
+        batch.make_out_dir(folder)
+        jobs = batch.load_jobs(args.scenario, options, allow_infeasible=args.allow_infeasible,
+                               calibration=args.calibration)  # fmt: skip
+        rows = batch.run_batch(jobs, folder, workers=args.jobs or 1, dask_client=client,
+                               on_row=on_row)  # fmt: skip
     finally:
         bars.close()
         if client is not None:
             client.close()
     if not args.quiet:
-        print("\n".join(table_lines(rows)))
-        print(f"table: {folder / TABLE_NAME}")
+        print("\n".join(batch.table_lines(rows)))
+        print(f"table: {folder / batch.TABLE_NAME}")
     for row in rows:
         if row.code:
             print(f"urtraj: {row.name}: {row.message}", file=sys.stderr)
-    return exit_code(rows)
+    return batch.exit_code(rows)
 
 
 def _print(result: PlanResult) -> None:
