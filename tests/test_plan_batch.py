@@ -289,3 +289,16 @@ def _group_alive(pgid: int) -> bool:
     except ProcessLookupError:
         return False
     return True
+
+
+def test_a_batch_keeps_no_plan_text_once_written(tmp_path: Path) -> None:
+    from planner.options import PlanOptions
+
+    rows_seen: list[batch.BatchRow] = []
+    jobs = batch.load_jobs(["paper", "paper"], PlanOptions())
+    rows = batch.run_batch(jobs, tmp_path, on_row=rows_seen.append)
+    assert rows == rows_seen  # in the scenarios' order, as they ended (one after the other)
+    for row in rows:
+        assert row.files == ()  # the text went to the files, not into the table
+        assert sorted(row.written) == sorted(f"{row.name}{s}" for s in PLAN_FILES)
+        assert all((tmp_path / name).is_file() for name in row.written)

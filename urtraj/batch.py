@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -56,7 +56,7 @@ class BatchInterrupted(UserError):
 
     def __init__(self, rows: list[BatchRow], total: int) -> None:
         self.rows = rows
-        written = ", ".join(r.name for r in rows if r.files) or "none"
+        written = ", ".join(r.name for r in rows if r.written) or "none"
         super().__init__(f"interrupted after {len(rows)} of {total} scenarios (plans written: "
                          f"{written}); no {TABLE_NAME} written", EXIT_INTERRUPTED)  # fmt: skip
 
@@ -88,7 +88,8 @@ class BatchRow:
     Attributes:
         total_time_s: the plan's duration T, s (None when nothing was planned). binding: the
         binding constraint and axis. evaluations: trajectory evaluations of the optimizer.
-        wall_s: load and plan wall time, s. files: (file name, text) to write into the folder.
+        wall_s: load and plan wall time, s. files: (file name, text) to write into the folder
+        (dropped once written). written: the names of the files written.
     """
 
     index: int
@@ -101,6 +102,7 @@ class BatchRow:
     evaluations: int | None = None
     wall_s: float = math.nan
     files: tuple[tuple[str, str], ...] = field(default=(), repr=False)
+    written: tuple[str, ...] = ()
     status: str = ""
 
     def __post_init__(self) -> None:
@@ -324,11 +326,11 @@ def _run_local(jobs: Sequence[BatchJob], workers: int,
                     with nullcontext() if forkserver else _sigint_ignored():
                         futures[pool.submit(_pool_plan_job, job)] = job
             for fut in as_completed(futures):
+                job = futures.pop(fut)  # the plan's text is let go once written
                 failure = fut.exception()
                 if isinstance(failure, KeyboardInterrupt):
                     raise KeyboardInterrupt
-                row = fut.result() if failure is None else _bug_row(futures[fut], failure)
-                done(row, failure)
+                done(fut.result() if failure is None else _bug_row(job, failure), failure)
         except KeyboardInterrupt:
             cancelled.set()  # first: a worker that starts a job from now on skips it
             for fut in futures:
@@ -361,7 +363,8 @@ def _sigint_deferred() -> Iterator[None]:
 
 def write_row_files(folder: Path, row: BatchRow) -> BatchRow:
     """Write a row's files into ``folder`` (together, atomically) and remove the files of its
-    name it did not produce; returns the row (code 2 when the files cannot be written)."""
+    name it did not produce; returns the row without the files' text (code 2 when they
+    cannot be written), so that a batch holds one plan's text at a time."""
     from .files import atomic_write_files
 
     paths = {folder / name for name, _ in row.files}
@@ -373,7 +376,7 @@ def write_row_files(folder: Path, row: BatchRow) -> BatchRow:
         stale = folder / f"{row.name}{suffix}"
         if stale not in paths:
             stale.unlink(missing_ok=True)
-    return row
+    return replace(row, files=(), written=tuple(name for name, _ in row.files))
 
 
 def table_text(rows: Sequence[BatchRow]) -> str:

@@ -71,7 +71,7 @@ def run_on_dask(jobs: Sequence[BatchJob], client: Any,
         }  # fmt: skip
         try:
             for fut in as_completed(futures, loop=client.loop):
-                job = futures[fut]
+                job = futures.pop(fut)
                 try:
                     row = fut.result()
                 except (KilledWorker, CommClosedError, FutureCancelledError, OSError) as exc:
@@ -82,6 +82,8 @@ def run_on_dask(jobs: Sequence[BatchJob], client: Any,
                     done(_bug_row(job, exc), exc)
                 else:
                     done(row, None)
+                finally:
+                    fut.release()  # the cluster lets the plan's text go
         except KeyboardInterrupt:
             client.cancel(list(futures), force=True)
             raise
