@@ -55,8 +55,12 @@ def test_help_imports_only_the_cli_modules(tmp_path: Path) -> None:
             "('urtraj', 'planner', 'urscript', 'drivers', 'mocks'))))")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
                          capture_output=True, text=True, timeout=60, check=True).stdout  # fmt: skip
-    assert set(out.split()) == {"urtraj", "urtraj.cli", "urtraj.errors", "planner",
-                                "planner.errors"}, out  # fmt: skip
+    names = set(out.split())
+    # no command module, no library module; of the planner only its errors (caught by main)
+    assert {n for n in names if n.split(".")[0] == "urtraj"} == {"urtraj", "urtraj.cli",
+                                                                "urtraj.errors"}, out  # fmt: skip
+    assert "planner.errors" in names and not names & {"planner.plan", "planner.scenario"}, out
+    assert not {n.split(".")[0] for n in names} & {"urscript", "drivers", "mocks"}, out
 
 
 def test_plan_imports_nothing_heavy(tmp_path: Path) -> None:

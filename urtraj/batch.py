@@ -2,10 +2,11 @@
 
 Every scenario is loaded here first (a scenario that cannot be loaded is a failed row, exit 2,
 the others go on), then planned by :func:`plan_job`: in this process (``--jobs 1``), in a pool
-of spawned processes (``--jobs N``) or on a Dask cluster (``--dask ADDRESS``, see
-:mod:`urtraj.batch_dask`). A job carries the loaded :class:`~planner.scenario.Scenario`, and a
-plan comes back as the text of its files, so a worker needs neither the scenario files nor the
-output folder: only this process reads inputs and writes outputs.
+of worker processes (``--jobs N``, :func:`_start_method`) or on a Dask cluster (``--dask
+ADDRESS``, see :mod:`urtraj.batch_dask`). A job carries the loaded
+:class:`~planner.scenario.Scenario`, and a plan comes back as the text of its files, so a
+worker needs neither the scenario files nor the output folder: only this process reads inputs
+and writes outputs.
 
 Outputs, for a scenario named ``NAME`` (:func:`batch_names`): ``DIR/NAME.summary.json``
 always, ``DIR/NAME.csv`` and its sidecar ``DIR/NAME.meta.json`` when the plan is feasible (or
@@ -291,7 +292,7 @@ def _bug_row(job: BatchJob, exc: BaseException) -> BatchRow:
 
 def _run_local(jobs: Sequence[BatchJob], workers: int,
                done: Callable[[BatchRow, BaseException | None], None]) -> None:  # fmt: skip
-    """Plan ``jobs`` here (``workers`` 1) or in a pool of spawned processes."""
+    """Plan ``jobs`` here (``workers`` 1) or in a pool of ``workers`` processes."""
     if workers == 1 or len(jobs) == 1:
         for job in jobs:
             try:
