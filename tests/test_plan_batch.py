@@ -17,7 +17,7 @@ import pytest
 
 from planner.scenario import bundled_scenarios
 from tests.mockproc import TIMEOUT_UNIT_S
-from urtraj import batch
+from urtraj import batch, batch_pool
 from urtraj.batch import TABLE_COLUMNS, TABLE_NAME, batch_names
 from urtraj.cli import main
 
@@ -77,7 +77,7 @@ def test_batch_in_a_pool_plans_what_each_plan_alone_does(
     """Planned by pool workers (forkserver here, or spawn as on macOS and Windows): the same
     bytes as each plan alone."""
     if start == "spawn":
-        monkeypatch.setattr(batch, "_start_method", lambda: "spawn")
+        monkeypatch.setattr(batch_pool, "_start_method", lambda: "spawn")
     assert set(BUNDLED) <= set(bundled_scenarios())
     code = main(["plan", *BUNDLED, "--out-dir", str(tmp_path), "--jobs", "2"])
     assert code == 0

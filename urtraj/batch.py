@@ -2,7 +2,7 @@
 
 Every scenario is loaded here first (a scenario that cannot be loaded is a failed row, exit 2,
 the others go on), then planned by :func:`plan_job`: in this process (``--jobs 1``), in a pool
-of worker processes (``--jobs N``, :func:`_start_method`) or on a Dask cluster (``--dask
+of worker processes (``--jobs N``, :mod:`urtraj.batch_pool`) or on a Dask cluster (``--dask
 ADDRESS``, see :mod:`urtraj.batch_dask`). A job carries the loaded
 :class:`~planner.scenario.Scenario`, and a plan comes back as the text of its files, so a
 worker needs neither the scenario files nor the output folder: only this process reads inputs
@@ -25,13 +25,11 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -227,125 +225,33 @@ def plan_job(job: BatchJob) -> BatchRow:
 
 # -- running the jobs ------------------------------------------------------------------------
 
-#: set while a pool worker plans, so that SIGINT stops a plan and never an idle worker
-_PLANNING = False
-#: the batch's cancel event in a pool worker (set by the parent on Ctrl-C)
-_CANCELLED: Any = None
 
-
-def _worker_init(pids: Any, cancelled: Any) -> None:
-    """Initializer of a pool worker (started with SIGINT ignored, see :func:`_sigint_ignored`):
-    report its pid, take SIGINT only while planning, skip every job once cancelled."""
-    global _CANCELLED
-    _CANCELLED = cancelled
-    signal.signal(signal.SIGINT, _worker_sigint)
-    pids.put(os.getpid())
-
-
-def _worker_sigint(signum: int, frame: Any) -> None:
-    if _PLANNING:
-        raise KeyboardInterrupt
-
-
-def _pool_plan_job(job: BatchJob) -> BatchRow:
-    global _PLANNING
-    _PLANNING = True
-    try:
-        if _CANCELLED is not None and _CANCELLED.is_set():
-            raise KeyboardInterrupt  # queued before the interrupt: not started
-        return plan_job(job)
-    finally:
-        _PLANNING = False
-
-
-def _start_method() -> str:
-    """``forkserver`` where there is one (POSIX): a clean process that has imported the
-    planner once forks every worker, instead of each worker importing it again (about 1 s of
-    CPU each); else ``spawn``. Never ``fork``: this process may run threads. Either way a job
-    travels pickled, so the workers depend on nothing this process did after it started."""
-    import multiprocessing
-
-    methods = multiprocessing.get_all_start_methods()
-    return "forkserver" if "forkserver" in methods else "spawn"
-
-
-@contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """SIGINT ignored while a pool process is started (a fork and an exec: about a
-    millisecond): it inherits that, so a Ctrl-C never hits a worker in its start-up (a
-    traceback and a broken pool); :func:`_worker_init` then takes SIGINT over. (A blocked
-    SIGINT would not be lost, but the mask is not inherited; a Ctrl-C in that millisecond is.)"""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
-
-
-def _bug_row(job: BatchJob, exc: BaseException) -> BatchRow:
+def bug_row(job: BatchJob, exc: BaseException) -> BatchRow:
+    """The row of a job whose plan raised a bug (status ``error``; raised after the table)."""
     return BatchRow(job.index, job.name, job.spec, 1, f"internal error: {type(exc).__name__}: "
                     f"{exc}", status="error")  # fmt: skip
 
 
 def _run_local(jobs: Sequence[BatchJob], workers: int,
                done: Callable[[BatchRow, BaseException | None], None]) -> None:  # fmt: skip
-    """Plan ``jobs`` here (``workers`` 1) or in a pool of ``workers`` processes."""
+    """Plan ``jobs`` here (``workers`` 1) or in a pool of ``workers`` processes
+    (:func:`urtraj.batch_pool.run_in_pool`)."""
     if workers == 1 or len(jobs) == 1:
         for job in jobs:
             try:
                 row = plan_job(job)
             except Exception as exc:  # a bug: recorded, raised once the batch is done
-                done(_bug_row(job, exc), exc)
+                done(bug_row(job, exc), exc)
             else:
                 done(row, None)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from .batch_pool import run_in_pool
 
-    ctx = multiprocessing.get_context(_start_method())
-    forkserver = ctx.get_start_method() == "forkserver"
-    if forkserver:  # its workers start with these imported
-        ctx.set_forkserver_preload(["urtraj.batch", "planner.plan"])
-    pids, cancelled = ctx.SimpleQueue(), ctx.Event()
-    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx,
-                               initializer=_worker_init, initargs=(pids, cancelled))  # fmt: skip
-    futures: dict[Future[BatchRow], BatchJob] = {}
-    with pool:
-        try:
-            # a Ctrl-C never cuts a worker's start in two (the pool would not know a worker
-            # the forkserver makes): it is raised once every worker is started
-            with _sigint_deferred():
-                if forkserver:  # it, and every worker it forks, start with SIGINT ignored
-                    from multiprocessing import forkserver as server
-
-                    with _sigint_ignored():
-                        server.ensure_running()
-                for job in jobs:  # a spawned worker is started by one of the first submits
-                    with nullcontext() if forkserver else _sigint_ignored():
-                        futures[pool.submit(_pool_plan_job, job)] = job
-            for fut in as_completed(futures):
-                job = futures.pop(fut)  # the plan's text is let go once written
-                failure = fut.exception()
-                if isinstance(failure, KeyboardInterrupt):
-                    raise KeyboardInterrupt
-                done(fut.result() if failure is None else _bug_row(job, failure), failure)
-        except KeyboardInterrupt:
-            cancelled.set()  # first: a worker that starts a job from now on skips it
-            for fut in futures:
-                fut.cancel()
-            while not pids.empty():  # stop the running plans (a terminal's Ctrl-C has already)
-                try:
-                    os.kill(pids.get(), signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-            raise
+    run_in_pool(jobs, workers, done)
 
 
 @contextmanager
-def _sigint_deferred() -> Iterator[None]:
+def sigint_deferred() -> Iterator[None]:
     """Hold a SIGINT back (while a plan's files are put in place, while the pool's workers
     start): it raises :class:`KeyboardInterrupt` on exit instead (only the main thread can
     take signals)."""
@@ -422,7 +328,7 @@ def run_batch(jobs: Sequence[BatchJob], folder: Path, *, workers: int = 1,
     bugs: list[BaseException] = []
 
     def done(row: BatchRow, bug: BaseException | None) -> None:
-        with _sigint_deferred():  # a plan is in the folder and in the rows, or neither
+        with sigint_deferred():  # a plan is in the folder and in the rows, or neither
             row = write_row_files(folder, row)
             rows[row.index] = row
         if bug is not None:

@@ -59,7 +59,7 @@ def run_on_dask(jobs: Sequence[BatchJob], client: Any,
     from distributed.comm.core import CommClosedError
     from distributed.scheduler import KilledWorker
 
-    from .batch import BatchRow, _bug_row, plan_job
+    from .batch import BatchRow, bug_row, plan_job
 
     batch = uuid.uuid4().hex  # keys unique on the cluster, whoever else plans there
     futures: dict[Any, BatchJob] = {}
@@ -79,7 +79,7 @@ def run_on_dask(jobs: Sequence[BatchJob], client: Any,
                     done(BatchRow(job.index, job.name, job.spec, EXIT_CONTROLLER,
                                   " ".join(message.split())), None)  # fmt: skip
                 except Exception as exc:  # a bug in the plan: recorded, raised at the end
-                    done(_bug_row(job, exc), exc)
+                    done(bug_row(job, exc), exc)
                 else:
                     done(row, None)
                 finally:
