@@ -202,7 +202,8 @@ def test_batch_on_a_dask_cluster(alone: Path, tmp_path: Path) -> None:
                                   protocol="tcp://", host="127.0.0.1",
                                   dashboard_address=None) as cluster:  # fmt: skip
         address = cluster.scheduler_address
-        assert address.startswith("tcp://127.0.0.1:")
+        listening = [address, *(w.address for w in cluster.workers.values())]
+        assert all(a.startswith("tcp://127.0.0.1:") for a in listening), listening
         proc = subprocess.run(
             [sys.executable, "-m", "urtraj.cli", "plan", "paper", "paper-tool",
              "--out-dir", str(tmp_path), "--dask", address, "--quiet"],
