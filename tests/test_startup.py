@@ -77,6 +77,7 @@ def _summaries(parser: argparse.ArgumentParser) -> dict[str, str]:
 
 
 def test_help_summaries_are_the_real_parsers_help() -> None:
+    assert set(SUMMARIES) == {"mock", *COMMANDS}  # else --help imports the ones missing
     real = _summaries(_parser(COMMANDS))  # every command module imported
     assert real == SUMMARIES
     assert list(real) == ["mock", *COMMANDS]

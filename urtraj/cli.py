@@ -67,7 +67,7 @@ def _parser(load: Collection[str] = ()) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("mock", help=SUMMARIES["mock"], add_help=False)
     for name, module in COMMANDS.items():
-        if name in load:
+        if name in load or name not in SUMMARIES:  # a command without its summary: imported
             importlib.import_module(module).add_parser(sub)
         else:
             sub.add_parser(name, help=SUMMARIES[name], add_help=False)
