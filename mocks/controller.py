@@ -30,7 +30,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from drivers.wire.rtde_fields import INPUT_FIELDS
+from drivers.wire.mcap_records import SETPOINT_SOURCE_KEY, SOURCE_HOLD
+from drivers.wire.rtde_fields import INPUT_FIELDS, MOCK_SERVO_HOLDS_FIELD
 from planner.controllers import ControllerGeneration
 from planner.errors import PlannerError
 from planner.ik import ik_nearest
@@ -196,6 +197,11 @@ class Controller:
         """Ticks of the current servo stream so far."""
         self.holds = 0
         """Ticks of a servo stream that got no new setpoint (``hold`` commands journaled)."""
+        self._pending_holds = 0
+        self.stream_holds = 0
+        """Holds inside servo streams: those a later setpoint of the same stream followed (a
+        stall, not the rest after a stream's last setpoint), since the mock started; published
+        as the mock-only RTDE output :data:`~drivers.wire.rtde_fields.MOCK_SERVO_HOLDS_FIELD`."""
         self.watchdog_last_ns = 0
         self.watchdog_expired = False
         self.now_ns = 0
@@ -407,9 +413,11 @@ class Controller:
             return False
         if isinstance(self.motion, ServoTarget):
             self.motion.q_target = q
+            self.stream_holds += self._pending_holds
         else:
             self.motion = ServoTarget(q)
             self.servo_ticks = 0
+        self._pending_holds = 0
         self.servo_fresh = True
         return True
 
@@ -419,8 +427,10 @@ class Controller:
         acceleration spike on both sides), journaled as a command with the held target."""
         if self.servo_ticks and not self.servo_fresh and isinstance(self.motion, ServoTarget):
             self.holds += 1
+            self._pending_holds += 1
             self.events.command("hold", tuple(self.motion.q_target.tolist()), now_ns,
-                                {"t": self.dt_s}, source="controller")  # fmt: skip
+                                {"t": self.dt_s, SETPOINT_SOURCE_KEY: SOURCE_HOLD},
+                                source="controller")  # fmt: skip
         self.servo_ticks += 1
         self.servo_fresh = False
 
@@ -520,6 +530,7 @@ class Controller:
         v["elbow_position"] = tuple(elbow.tolist())
         v["elbow_velocity"] = tuple(elbow_speed.tolist())
         v["timestamp"] = self.tick_count * self.dt_s
+        v[MOCK_SERVO_HOLDS_FIELD] = self.stream_holds
         v["actual_q"] = tuple(self.actual_q.tolist())
         v["actual_qd"] = tuple(self.actual_qd.tolist())
         v["target_q"] = tuple(self.target_q.tolist())

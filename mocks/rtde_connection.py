@@ -18,6 +18,7 @@ from drivers.wire.errors import RtdeProtocolError
 from drivers.wire.rtde_fields import (
     IN_USE,
     INPUT_FIELDS,
+    MOCK_OUTPUT_FIELDS,
     NOT_FOUND,
     OUTPUT_FIELDS,
     Recipe,
@@ -44,6 +45,9 @@ from drivers.wire.rtde_protocol import (
     TextMessageV1,
     client_decoders,
 )
+
+SERVED_OUTPUTS = {**OUTPUT_FIELDS, **MOCK_OUTPUT_FIELDS}
+"""The outputs a client may subscribe to: UR's table plus the mock-only fields."""
 
 
 @dataclass(frozen=True)
@@ -256,7 +260,7 @@ class RtdeServerConnection:
             self._output_phase = 1.0 - self.output_frequency_hz / self._control_frequency_hz
             return [Reply(Accepted(message.message_type, True).pack()), StreamingChanged(start)]
         if isinstance(message, SetupOutputs):
-            refusal = recipe_overflow(message.names, OUTPUT_FIELDS)
+            refusal = recipe_overflow(message.names, SERVED_OUTPUTS)
             reply = self._setup_outputs(message, refusal)
             recipe = None if reply.refused else self.output_recipe
             return self._setup_answer("output", message.names, reply, recipe, refusal)
@@ -283,7 +287,7 @@ class RtdeServerConnection:
         return [Reply(data), RecipeConfigured(direction, names, recipe, reason)]
 
     def _setup_outputs(self, message: SetupOutputs, refusal: tuple[int, str] | None) -> SetupReply:
-        types = resolve_types(message.names, OUTPUT_FIELDS)
+        types = resolve_types(message.names, SERVED_OUTPUTS)
         if refusal is not None:  # the names that do not fit are not available, as NOT_FOUND
             types[refusal[0] :] = [NOT_FOUND] * (len(types) - refusal[0])
         v1 = message.frequency_hz is None  # protocol 1: the control rate, no recipe id

@@ -24,6 +24,12 @@ recorded as command ``servoj`` with the time of the call, and adopted through
 :meth:`mocks.controller.Controller.servo` (the safety check), as held for one control period;
 a velocity step that the program's next ``servoj`` undoes (a register program bridging a late
 input by holding or extrapolating its target) is tolerated, one that persists is not.
+
+A program that declares a setpoint-source register (:mod:`urscript.setpoint_source`: a header
+comment naming an output integer register) has the register's value at the time of each
+``servoj`` recorded with it as ``setpoint_source`` (``plan``, ``extrapolation``,
+``stop_ramp``; :data:`drivers.wire.mcap_records.SETPOINT_SOURCE_KEY`), so the recording tells
+what the program invented from what it was sent.
 """
 
 from __future__ import annotations
@@ -36,8 +42,10 @@ from typing import Any
 
 import numpy as np
 
+from drivers.wire.mcap_records import SETPOINT_SOURCE_KEY
 from drivers.wire.rtde_fields import N_REGISTERS
 from planner.kinematics import tcp_pose_rotvec
+from urscript.setpoint_source import SetpointSource, declared_source_register
 
 from .controller import Controller, Motion
 from .errors import ProgramRuntimeError
@@ -68,6 +76,16 @@ _SNAPSHOT_NAMES = (
 """What a program cycle reads: sampled once when its tick starts."""
 
 
+def _source_name(code: int) -> str:
+    """The recorded name of setpoint-source code ``code`` ("" for 0, none declared)."""
+    if code == 0:
+        return ""
+    try:
+        return SetpointSource(code).recorded_name
+    except ValueError:
+        return f"code {code}"
+
+
 class ProgramCancelled(Exception):
     """Raised inside the interpreter thread when the controller stopped the program."""
 
@@ -95,6 +113,8 @@ class ScriptProgram:
         self._move: Motion | None = None  # the program's last move and how to restart it
         self._rebuild: Callable[[], Motion] | None = None
         self._steps = 0  # interpreter steps of the current cycle (interpreter thread only)
+        self._source_register = declared_source_register(source)
+        self._source = ""  # the declared source of the next servoj targets (interpreter thread)
         self._thread = threading.Thread(target=self._run, name=f"urscript-{name}", daemon=True)
 
     # ---------------------------------------------------------------- event loop side
@@ -244,7 +264,9 @@ class ScriptProgram:
 
     # ScriptHost methods (called by the interpreter thread)
     def servoj(self, q: list[float], t: float, lookahead_time: float, gain: float) -> None:
-        extra = {"t": t, "lookahead_time": lookahead_time, "gain": gain}
+        extra: dict[str, Any] = {"t": t, "lookahead_time": lookahead_time, "gain": gain}
+        if self._source:
+            extra[SETPOINT_SOURCE_KEY] = self._source
         self.journal.command("servoj", tuple(q), time.monotonic_ns(), extra, source="urscript")
         if not all(math.isfinite(x) for x in q):
             self.journal.event("rejected_setpoint", "servoj rejected: non-finite target")
@@ -346,6 +368,8 @@ class ScriptProgram:
         return int(self._snapshot[f"input_int_register_{i}"])  # type: ignore[call-overload]
 
     def write_output_integer_register(self, i: int, v: int) -> None:
+        if i == self._source_register:
+            self._source = _source_name(v)
         self._queue(("out_int", i, v))
 
     def rtde_set_watchdog(self, variable_name: str, min_frequency_hz: float, action: str) -> None:

@@ -104,6 +104,26 @@ def test_a_paused_client_underflows_into_a_stop_ramp(tmp_path: Path) -> None:
     speed = np.abs(last).max() / PERIOD_S
     decel = (np.abs(np.diff(np.concatenate([[1.0], scale]))) * speed / PERIOD_S).max()
     assert decel <= 4.0 + 1e-6  # the program's ramp deceleration, rad/s^2
+    # compare: every recorded command classified by its source; the ramp is no extra
+    run = load_run(mock_rec)
+    result = compare(traj.q_rad, run["commands"], UR5, PERIOD_S, holds_ns=run["holds"])
+    n_ramp = len(servoed) - k
+    counts = dict(result["source_counts"])
+    # (a hold is a tick the mock's interpreter thread missed on a loaded machine: the arm
+    # re-executes its target; it neither adds nor loses a setpoint)
+    assert counts.pop("hold") == result["holds"]
+    assert counts == {"plan": k, "extrapolation": 0, "stop_ramp": n_ramp, "extra": 0}
+    assert result["extra_setpoints"] == 0 and result["missing"] == traj.n_samples - k
+    assert result["max_joint_error_rad"] == 0.0
+    assert result["stop_ramps"] == [{"after_sample": k - 1, "setpoints": n_ramp,
+                                     "t_s": result["source_runs"][-1]["t_s"]}]  # fmt: skip
+    runs = [r for r in result["source_runs"] if r["source"] != "hold"]
+    assert [r["source"] for r in runs] == ["plan"] * (len(runs) - 1) + ["stop_ramp"]
+    assert runs[0]["first_sample"] == 0 and runs[-2]["last_sample"] == k - 1
+    assert f"stop ramp ({n_ramp} setpoints) after sample {k - 1}" in result["sources_text"]
+    ramp_sources = {c.extra.get("setpoint_source") for c in read_commands(mock_rec)
+                    if c.command == "servoj"}  # fmt: skip
+    assert ramp_sources == {"plan", "stop_ramp"}
 
 
 def test_lookahead_program_parameters_are_checked() -> None:

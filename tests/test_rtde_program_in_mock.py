@@ -9,13 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
+from drivers.analysis.compare import compare
 from drivers.stream.program_upload import send_script
 from drivers.stream.rtde_client import RtdeClient
 from drivers.wire.mcap_writer import read_commands, read_messages
 from urscript.rtde_program import RtdeCommand, RtdeProgramState, RtdeRegisters, render_rtde_program
 
 from .mockproc import TIMEOUT_UNIT_S, running_mock
-from .test_drivers_helpers import HOME_Q_RAD, smooth_trajectory
+from .test_drivers_helpers import HOME_Q_RAD, UR5, smooth_trajectory
 
 
 def test_setpoints_are_executed_and_a_stopped_feed_trips_the_watchdog(tmp_path: Path) -> None:
@@ -71,6 +72,17 @@ def test_setpoints_are_executed_and_a_stopped_feed_trips_the_watchdog(tmp_path: 
     # every setpoint given was executed, in order, bit-identical (the handshake holds aside)
     matches = [int(np.flatnonzero(np.all(executed == row, axis=1))[0]) for row in q]
     assert matches == sorted(matches)
+    # the program declares each target's source: the extrapolations (over the lockstep's late
+    # setpoints and after the last one, until the watchdog) are extras, never plan samples
+    declared = [c.extra.get("setpoint_source") for c in servo]
+    assert set(declared) == {"plan", "extrapolation"}
+    assert declared[-1] == "extrapolation"
+    assert [declared[i] for i in matches] == ["plan"] * len(q)
+    result = compare(q, servo, UR5, 0.008)
+    counts = result["source_counts"]
+    assert counts["plan"] == len(q) and counts["extra"] == 0 and counts["stop_ramp"] == 0
+    assert counts["extrapolation"] == declared.count("extrapolation") == result["extra_setpoints"]
+    assert result["missing"] == 0 and result["max_joint_error_rad"] == 0.0
     events = read_messages(record).on_topic("/events")
     kinds = [m.message["name"] for m in events]
     assert "watchdog" in kinds, kinds

@@ -19,6 +19,9 @@ fieldbus/PLC use and leaves 24-47 to RTDE clients)::
                                              5 REJECTED, 6 ABORTED     (LookaheadState)
       output_int_register_b+3                minimum buffer level seen while streaming, samples
       output_int_register_b+4                session echo
+      output_int_register_b+5                setpoint source of the servoj targets commanded
+                                             from now on: 0 none yet, 1 plan samples, 3 the
+                                             underflow stop ramp (urscript.setpoint_source)
 
 ``P`` (setpoints per package) is ``min(MAX_SETPOINTS_PER_PACKAGE, (R - b) // 6)`` with ``R``
 the controller generation's register budget (:attr:`planner.controllers.ControllerGeneration.
@@ -41,7 +44,10 @@ Protocol:
    last sample is an UNDERFLOW: the program decelerates along the last commanded direction
    (``ramp_decel_rad_s2``, from the last step's velocity to rest), stops and reports
    ``state = UNDERFLOW`` with the missing sample's index in ``consumed``. It never invents a
-   setpoint of the plan.
+   setpoint of the plan: the ramp's targets are declared ``STOP_RAMP`` in the source register
+   (written before the first of them; plan samples are declared ``PLAN`` when streaming
+   starts), and the header names that register (:mod:`urscript.setpoint_source`), so the
+   mock's recording tells every ramp setpoint from a plan sample.
 
 Other stops (each then ``stopj(stopj_decel_rad_s2)``): ABORT from the client; REJECTED for a
 setpoint farther than ``max_joint_speed_rad_s`` x period from the previous target; the RTDE
@@ -64,13 +70,14 @@ from .parameters import (
 )
 from .render import render_template
 from .servoj_program import header_block, program_function_name
+from .setpoint_source import DIRECTIVE_KEY, SetpointSource, directive_value
 
 MAX_SETPOINTS_PER_PACKAGE = 4
 """Setpoints per input package at most (24 double registers, 24-47)."""
 CAPACITY_RANGE = (2, 1000)
 """Ring buffer size, setpoints."""
 INPUT_INTS = 4
-OUTPUT_INTS = 5
+OUTPUT_INTS = 6
 WATCHDOG_MARGIN_S = 0.2
 """The watchdog fires this long after the buffer (at most) would have run empty, s."""
 
@@ -158,6 +165,11 @@ class LookaheadRegisters:
         return self.base + 4
 
     @property
+    def source(self) -> int:
+        """Output int register of the setpoint source (:class:`SetpointSource`)."""
+        return self.base + 5
+
+    @property
     def input_fields(self) -> tuple[str, ...]:
         """RTDE input recipe: 6 P doubles, then first, count, command, session (INT32)."""
         doubles = tuple(
@@ -170,8 +182,10 @@ class LookaheadRegisters:
 
     @property
     def output_fields(self) -> tuple[str, ...]:
-        """RTDE output recipe: written, consumed, state, min level, session echo (INT32)."""
-        outs = (self.written, self.consumed, self.state, self.min_level, self.session_echo)
+        """RTDE output recipe: written, consumed, state, min level, session echo, setpoint
+        source (INT32)."""
+        outs = (self.written, self.consumed, self.state, self.min_level, self.session_echo,
+                self.source)  # fmt: skip
         return tuple(f"output_int_register_{i}" for i in outs)
 
 
@@ -231,6 +245,7 @@ def render_lookahead_program(
                     f"{regs.min_level}/{regs.session_echo} = written, consumed, state (1 ready,"
                     " 2 streaming, 3 done, 4 underflow, 5 rejected, 6 aborted), minimum buffer "
                     "level, session"),
+            (DIRECTIVE_KEY, directive_value(regs.source)),
             ("buffer", f"{capacity} setpoints ({capacity * period:g} s); watchdog "
                        f"{f_hz:.4g} Hz; underflow ramp {ramp:g} rad/s^2"),
         ]
@@ -252,6 +267,9 @@ def render_lookahead_program(
         "state_register": str(regs.state),
         "min_level_register": str(regs.min_level),
         "session_echo_register": str(regs.session_echo),
+        "source_register": str(regs.source),
+        "source_plan": str(int(SetpointSource.PLAN)),
+        "source_stop_ramp": str(int(SetpointSource.STOP_RAMP)),
         "watchdog_min_frequency_hz": format_float(f_hz),
         "control_period_s": format_float(period),
         "lookahead_time_s": format_float(servo.lookahead_time_s),

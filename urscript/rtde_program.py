@@ -12,9 +12,12 @@ fieldbus/PLC use and leaves 24-47 to external RTDE clients)::
       output_int_register_b+6            echo: sequence number of the last executed setpoint
       output_int_register_b+7            state: 1 READY, 2 SERVOING, 3 DONE, 4 STALE,
                                          5 REJECTED                       (RtdeProgramState)
+      output_int_register_b+0            setpoint source of the servoj targets commanded from
+                                         now on: 1 the client's setpoints, 2 extrapolations
+                                         (urscript.setpoint_source, declared in the header)
 
 With the default base: doubles 24-29, input ints 30 (sequence) and 31 (command), output ints
-30 (echo) and 31 (state). Nothing else is read or written.
+30 (echo), 31 (state) and 24 (setpoint source). Nothing else is read or written.
 
 Handshake, client side:
 
@@ -69,6 +72,7 @@ from .parameters import (
 )
 from .render import render_template
 from .servoj_program import header_block, program_function_name
+from .setpoint_source import DIRECTIVE_KEY, SetpointSource, directive_value
 
 #: Highest register base: the program uses registers base .. base + 7 (0-47 exist).
 MAX_REGISTER_BASE = 40
@@ -131,6 +135,11 @@ class RtdeRegisters:
     def state_output_int_register(self) -> int:
         """``output_int_register`` number of the state (:class:`RtdeProgramState`)."""
         return self.base + 7
+
+    @property
+    def source_output_int_register(self) -> int:
+        """``output_int_register`` number of the setpoint source (:class:`SetpointSource`)."""
+        return self.base
 
     @property
     def watchdog_variable(self) -> str:
@@ -212,6 +221,7 @@ def render_rtde_program(
                     "(1 ready, 2 servoing, 3 done, 4 stale, 5 rejected)"),
             ("stops", f"watchdog {f_hz:g} Hz; stale after {stale} ticks; step above "
                       f"{format_float(max_step)} rad ({speed:g} rad/s) rejected"),
+            (DIRECTIVE_KEY, directive_value(regs.source_output_int_register)),
         ]
     )  # fmt: skip
     values = {
@@ -222,6 +232,9 @@ def render_rtde_program(
         "command_register": str(regs.command_input_int_register),
         "echo_register": str(regs.echo_output_int_register),
         "state_register": str(regs.state_output_int_register),
+        "source_register": str(regs.source_output_int_register),
+        "source_plan": str(int(SetpointSource.PLAN)),
+        "source_extrapolation": str(int(SetpointSource.EXTRAPOLATION)),
         "watchdog_min_frequency_hz": format_float(f_hz),
         "control_period_s": format_float(period),
         "lookahead_time_s": format_float(servo.lookahead_time_s),

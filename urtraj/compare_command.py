@@ -26,6 +26,12 @@ plan. Setpoints are paired by the sample index the recording carries (urtraj str
 --record), else by arrival order (the mock's recording), placing lost and gained setpoints
 by an order-preserving alignment.
 
+sources: every recorded command is classified as a plan sample, a hold (the controller
+re-executed its target: no new one came), an extrapolation or a stop ramp (the program
+declares what it invents, see urscript/setpoint_source.py), or another extra; the JSON has
+source_counts and source_runs, and one line says e.g. "stop ramp (37 setpoints) after sample
+411". A stop ramp is neither extra nor missing (the samples after it are missing).
+
 exit 1 (one line per failed check) unless: nothing is missing (--max-missing N), nothing is
 extra (--max-extra N; allowed extras must lie within --max-extra-distance-rad of the plan,
 default the joint error limit), every matched error is within --max-joint-error-rad (default
@@ -94,6 +100,9 @@ def run(args: argparse.Namespace) -> int:
                                 json_path=args.json, report=args.report)  # fmt: skip
     if not args.json:
         sys.stdout.write(json.dumps(outcome.result, indent=2) + "\n")
+    # where every commanded setpoint came from: on stdout beside a --json file, else on stderr
+    print(f"urtraj compare: {args.recording}: {outcome.result['sources_text']}",
+          file=sys.stdout if args.json else sys.stderr)  # fmt: skip
     for line in outcome.failure_lines():
         print(f"urtraj compare: {args.recording}: {line}", file=sys.stderr)
     return EXIT_OK if outcome.passed else EXIT_THRESHOLD

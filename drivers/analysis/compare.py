@@ -29,6 +29,20 @@ inter-arrival times), ``control_period_s``, and with recorded actual state
 fits best), ``holds`` (control periods the controller re-executed the previous servo target for
 want of a new one, from the recording's ``hold`` commands; neither missing nor extra; None
 without them). Lists hold at most :data:`MAX_LISTED` entries; the counts are always complete.
+
+Setpoint sources (:data:`drivers.wire.mcap_records.SETPOINT_SOURCES`): every recorded command
+from the first to the last streaming one, holds included, is classified as ``plan`` (paired
+with a planned sample), ``hold`` (the controller re-executed its target), ``extrapolation``
+(an extra the program declared as its extrapolation), ``stop_ramp`` (declared by the program
+as its deceleration after an underflow: not paired with the plan, neither missing nor extra)
+or ``extra`` (any other command that is no planned sample). A program declares sources through
+its setpoint-source register (:mod:`urscript.setpoint_source`), which the mock records with
+each ``servoj``. Keys: ``source_counts`` (``{source: count}``, complete), ``source_runs``
+(consecutive commands of one source in arrival order: ``{"source", "commands", "t_s"}`` plus
+``first_sample``/``last_sample`` for plan runs and ``after_sample`` (the last plan sample
+commanded before it, None if none) for the others; at most :data:`MAX_LISTED_RUNS`, with
+``source_runs_complete``), ``stop_ramps`` (``{"after_sample", "setpoints", "t_s"}`` each) and
+``sources_text`` (:func:`sources_text`).
 """
 
 from __future__ import annotations
@@ -48,7 +62,16 @@ from drivers.analysis.pairing import (
     pair_commands,
     recorded_sample_indices,
 )
-from drivers.wire.mcap_records import CommandRecord, RecordingCorruptError
+from drivers.wire.mcap_records import (
+    SETPOINT_SOURCE_KEY,
+    SETPOINT_SOURCES,
+    SOURCE_EXTRAPOLATION,
+    SOURCE_HOLD,
+    SOURCE_PLAN,
+    SOURCE_STOP_RAMP,
+    CommandRecord,
+    RecordingCorruptError,
+)
 from planner.kinematics import forward_kinematics
 from planner.robot import RobotModel
 
@@ -62,6 +85,10 @@ DEFAULT_MAX_JOINT_ERROR_RAD = 1e-6
 """Largest error of a matched setpoint a comparison accepts unless told otherwise, rad."""
 MAX_LISTED = 20
 """Longest ``missing_sample_ranges`` / ``extras`` list in a result (counts stay complete)."""
+MAX_LISTED_RUNS = 200
+"""Longest ``source_runs`` list in a result (``source_counts`` stays complete)."""
+SOURCE_EXTRA = "extra"
+"""The class of a command that is no planned sample and no declared invention."""
 MAX_TRACKING_LAG_S = 0.3
 MAX_TIME_NS = 2**63 - 1
 """Latest arrival or log time :func:`load_run` accepts, ns (int64; a monotonic clock reading)."""
@@ -69,7 +96,8 @@ JOINTS_TOPIC = "/robot/joint_states"
 MODBUS_TOPIC = "/modbus/joint_positions"
 
 __all__ = ["STREAMING_COMMANDS", "Thresholds", "align", "compare", "load_run",
-           "one_tick_extrapolation_rad", "streaming_commands", "tracking"]  # fmt: skip
+           "one_tick_extrapolation_rad", "sources_text", "split_stop_ramp",
+           "streaming_commands", "tracking"]  # fmt: skip
 
 
 def _check_count(name: str, value: int | None) -> None:
@@ -204,6 +232,79 @@ def streaming_commands(
     return out
 
 
+def declared_source(command: CommandRecord) -> str:
+    """The source ``command``'s recording declares (``""``: none)."""
+    return str(command.extra.get(SETPOINT_SOURCE_KEY, "")) if command.extra else ""
+
+
+def split_stop_ramp(
+    commands: Sequence[CommandRecord],
+) -> tuple[list[CommandRecord], list[CommandRecord]]:
+    """``commands`` split into those compared with the plan and the declared stop-ramp ones
+    (each list in the given order)."""
+    ramp = [declared_source(c) == SOURCE_STOP_RAMP for c in commands]
+    return ([c for c, r in zip(commands, ramp, strict=True) if not r],
+            [c for c, r in zip(commands, ramp, strict=True) if r])  # fmt: skip
+
+
+_SOURCE_NAMES = (*SETPOINT_SOURCES, SOURCE_EXTRA)
+_SOURCE_CODE = {name: i for i, name in enumerate(_SOURCE_NAMES)}
+
+
+def _source_timeline(command_kinds: IntArray, sample_of: IntArray, cns: IntArray,
+                     holds_ns: IntArray,
+                     t0: int) -> tuple[dict[str, int], list[dict[str, Any]], bool]:  # fmt: skip
+    """Counts and runs of the classified commands (``command_kinds``: :data:`_SOURCE_CODE`
+    values; arrival times ``cns`` ns, paired samples ``sample_of``, -1: none) merged with the
+    holds between the first and the last command; runs are listed up to
+    :data:`MAX_LISTED_RUNS` (False: more were left off)."""
+    names, code = _SOURCE_NAMES, _SOURCE_CODE
+    h = np.asarray(holds_ns, dtype=np.int64)
+    h = h[(h >= cns.min()) & (h <= cns.max())] if cns.size else h[:0]
+    times = np.concatenate((cns, h))
+    kinds = np.concatenate((command_kinds, np.full(h.size, code[SOURCE_HOLD], dtype=np.int64)))
+    samples = np.concatenate((sample_of, np.full(h.size, -1, dtype=np.int64)))
+    order = np.argsort(times, kind="stable")
+    times, kinds, samples = times[order], kinds[order], samples[order]
+    counts = dict(zip(names, np.bincount(kinds, minlength=len(names)).tolist(), strict=True))
+    if kinds.size == 0:
+        return counts, [], True
+    starts = np.concatenate(([0], np.flatnonzero(np.diff(kinds) != 0) + 1))
+    ends = np.concatenate((starts[1:], [kinds.size]))
+    is_plan = kinds == code[SOURCE_PLAN]
+    # index of the latest plan command at or before each position (-1: none yet)
+    last_plan = np.maximum.accumulate(np.where(is_plan, np.arange(kinds.size), -1))
+    runs: list[dict[str, Any]] = []
+    for a, b in zip(starts[:MAX_LISTED_RUNS], ends[:MAX_LISTED_RUNS], strict=True):
+        run: dict[str, Any] = {"source": names[int(kinds[a])], "commands": int(b - a),
+                               "t_s": (int(times[a]) - t0) / 1e9}  # fmt: skip
+        if is_plan[a]:
+            run.update(first_sample=int(samples[a]), last_sample=int(samples[b - 1]))
+        else:
+            before = int(last_plan[a])
+            run["after_sample"] = int(samples[before]) if before >= 0 else None
+        runs.append(run)
+    return counts, runs, starts.size <= MAX_LISTED_RUNS
+
+
+def sources_text(result: Mapping[str, Any]) -> str:
+    """One line naming how many commands each source gave, e.g. ``setpoints: 412 plan
+    samples, 0 holds, 0 extrapolations, 0 other extras; stop ramp (37 setpoints) after sample
+    411``."""
+    c = result.get("source_counts") or {}
+    line = (f"setpoints: {c.get(SOURCE_PLAN, 0)} plan samples, {c.get(SOURCE_HOLD, 0)} holds, "
+            f"{c.get(SOURCE_EXTRAPOLATION, 0)} extrapolations, {c.get(SOURCE_EXTRA, 0)} other "
+            "extras")  # fmt: skip
+    for ramp in result.get("stop_ramps") or []:
+        after = ramp["after_sample"]
+        line += f"; stop ramp ({ramp['setpoints']} setpoints) " + (
+            f"after sample {after}" if after is not None else "before any plan sample"
+        )
+    if c.get(SOURCE_STOP_RAMP, 0) == 0:
+        line += ", no stop ramp"
+    return line
+
+
 def count_holds(holds_ns: IntArray, command_ns: IntArray) -> int:
     """Holds (times ``holds_ns``, ns) from the first to the last of ``command_ns`` (ns): the
     stream's stalls, not the rest after its last setpoint."""
@@ -276,18 +377,32 @@ def compare(
     """
     planned_q = np.asarray(planned_q, dtype=float)
     n = planned_q.shape[0]
-    cns = np.array([c.arrival_ns for c in commands], dtype=np.int64)
-    order = np.argsort(cns, kind="stable")
-    commands = [commands[j] for j in order]
-    cns = cns[order]
-    cq = np.array([c.q_rad for c in commands], dtype=float).reshape(-1, 6)
+    all_ns = np.array([c.arrival_ns for c in commands], dtype=np.int64)
+    order = np.argsort(all_ns, kind="stable")
+    everything = [commands[j] for j in order]
+    all_ns = all_ns[order]
+    all_q = np.array([c.q_rad for c in everything], dtype=float).reshape(-1, 6)
+    declared = np.array([declared_source(c) for c in everything], dtype=object)
+    is_ramp = np.asarray(declared == SOURCE_STOP_RAMP, dtype=bool).reshape(-1)
+    commands = [c for c, r in zip(everything, is_ramp, strict=True) if not r]
+    cns, cq = all_ns[~is_ramp], all_q[~is_ramp]
     pairing = pair_commands(planned_q, cq, recorded_sample_indices([c.extra for c in commands]))
     idx = pairing.sample_of_command
     matched = pairing.matched
     missing = pairing.missing_samples
     extra_at = np.flatnonzero(~matched)
     extra_d = extra_distances_rad(planned_q, cq, pairing)
-    t0 = int(cns[0]) if cns.size else 0
+    t0 = int(all_ns[0]) if all_ns.size else 0
+    kinds = np.full(len(everything), _SOURCE_CODE[SOURCE_STOP_RAMP], dtype=np.int64)
+    declared_extrapolation = np.asarray(declared[~is_ramp] == SOURCE_EXTRAPOLATION, dtype=bool)
+    kinds[~is_ramp] = np.where(matched, _SOURCE_CODE[SOURCE_PLAN],
+                               np.where(declared_extrapolation, _SOURCE_CODE[SOURCE_EXTRAPOLATION],
+                                        _SOURCE_CODE[SOURCE_EXTRA]))  # fmt: skip
+    sample_of = np.full(len(everything), -1, dtype=np.int64)
+    sample_of[~is_ramp] = np.where(matched, idx, -1)
+    counts, runs, runs_complete = _source_timeline(
+        kinds, sample_of, all_ns, np.zeros(0, np.int64) if holds_ns is None else holds_ns, t0
+    )
     result: dict[str, Any] = {
         "planned_setpoints": int(n), "commanded_setpoints": int(cq.shape[0]),
         "matched_setpoints": int(np.count_nonzero(matched)), "missing": int(missing.size),
@@ -299,8 +414,12 @@ def compare(
         "max_extra_distance_rad": float(np.max(extra_d)) if extra_d.size else None,
         "farthest_extra": None,
         "control_period_s": float(control_period_s),
-        "holds": None if holds_ns is None else count_holds(holds_ns, cns),
+        "holds": None if holds_ns is None else count_holds(holds_ns, all_ns),
+        "source_counts": counts, "source_runs": runs, "source_runs_complete": runs_complete,
+        "stop_ramps": [{"after_sample": r["after_sample"], "setpoints": r["commands"],
+                        "t_s": r["t_s"]} for r in runs if r["source"] == SOURCE_STOP_RAMP],
     }  # fmt: skip
+    result["sources_text"] = sources_text(result)
     if extra_d.size:
         j = int(np.argmax(extra_d))
         result["farthest_extra"] = {"command": int(extra_at[j]),
@@ -324,10 +443,10 @@ def compare(
         result.update(max_joint_error_rad=None, max_joint_error_sample=None,
                       max_joint_error_joint=None, rms_joint_error_rad=None,
                       max_tcp_position_error_mm=None, max_tcp_rotation_error_deg=None)  # fmt: skip
-    p50, p99, pmax = _percentiles(np.diff(cns) / 1e9)
+    p50, p99, pmax = _percentiles(np.diff(all_ns) / 1e9)
     result.update(period_p50_s=p50, period_p99_s=p99, period_max_s=pmax)
-    if actual is not None and cq.shape[0]:
-        track = tracking(cq, cns, actual[0], actual[1], control_period_s)
+    if actual is not None and all_q.shape[0]:
+        track = tracking(all_q, all_ns, actual[0], actual[1], control_period_s)
         if track is not None:
             result.update(track)
     if modbus is not None and actual is not None and modbus[0].size and actual[0].size:

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from drivers.analysis.compare import split_stop_ramp
 from drivers.analysis.pairing import extra_distances_rad, pair_commands, recorded_sample_indices
 
 
@@ -58,21 +59,33 @@ def write_report(out_dir: str | Path, planned_t_s: Any, planned_q: Any, run: dic
     plt.close(fig)
 
     fig, (ax_e, ax_p) = plt.subplots(2, 1, figsize=(10, 6))
-    if cq.shape[0]:
-        pairing = pair_commands(planned_q, cq, recorded_sample_indices([c.extra for c in commands]))
+    paired, ramp = split_stop_ramp(commands)  # a declared stop ramp is no plan sample
+    if paired:
+        pns = np.array([c.arrival_ns for c in paired], dtype=np.int64)
+        pq = np.array([c.q_rad for c in paired], dtype=float).reshape(-1, 6)
+        pairing = pair_commands(planned_q, pq, recorded_sample_indices([c.extra for c in paired]))
         idx, ok = pairing.sample_of_command, pairing.matched
-        err = np.max(np.abs(cq[ok] - planned_q[idx[ok]]), axis=1)
+        err = np.max(np.abs(pq[ok] - planned_q[idx[ok]]), axis=1)
         ax_e.semilogy(planned_t_s[idx[ok]], np.maximum(err, 1e-18), ".", ms=2, label="matched")
         if not np.all(ok):
-            far = extra_distances_rad(planned_q, cq, pairing)
-            ax_e.semilogy((cns[~ok] - t0) / 1e9, np.maximum(far, 1e-18), "rx", ms=5,
+            far = extra_distances_rad(planned_q, pq, pairing)
+            ax_e.semilogy((pns[~ok] - t0) / 1e9, np.maximum(far, 1e-18), "rx", ms=5,
                           label="extra (distance from the plan)")  # fmt: skip
         missing = pairing.missing_samples
         if missing.size:
             ax_e.vlines(planned_t_s[missing], 0, 1, transform=ax_e.get_xaxis_transform(),
                         color="tab:orange", alpha=0.3, lw=0.8,
                         label=f"missing ({missing.size})")  # fmt: skip
+        if ramp:
+            ax_e.axvspan(
+                (ramp[0].arrival_ns - t0) / 1e9,
+                (ramp[-1].arrival_ns - t0) / 1e9,
+                color="tab:red",
+                alpha=0.15,
+                label=f"stop ramp ({len(ramp)})",
+            )
         ax_e.legend(loc="best", fontsize=8)
+    if cq.shape[0]:
         gaps_ms = np.diff(cns) / 1e6
         ax_p.plot((cns[1:] - t0) / 1e9, gaps_ms, ".", ms=2)
     # short axis labels, the long descriptions as titles: a label longer than its axis is cut

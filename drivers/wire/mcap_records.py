@@ -104,6 +104,22 @@ class EventLevel(IntEnum):
     FATAL = 5
 
 
+SETPOINT_SOURCE_KEY = "setpoint_source"
+"""Key of a command's ``extra`` naming where its target came from (the mock records it for a
+program that declares its setpoint sources, :mod:`urscript.setpoint_source`)."""
+SOURCE_PLAN = "plan"
+"""A sample of the plan."""
+SOURCE_HOLD = "hold"
+"""The controller executed the previous target again: no new one arrived (recorded by the mock
+as a ``hold`` command)."""
+SOURCE_EXTRAPOLATION = "extrapolation"
+"""The program extrapolated its last target over a late setpoint."""
+SOURCE_STOP_RAMP = "stop_ramp"
+"""The program decelerated the arm to rest after its buffer ran empty."""
+SETPOINT_SOURCES = (SOURCE_PLAN, SOURCE_HOLD, SOURCE_EXTRAPOLATION, SOURCE_STOP_RAMP)
+"""Every source of a commanded setpoint, in report order."""
+
+
 @dataclass(frozen=True)
 class CommandRecord:
     """One commanded setpoint read back from ``/commanded/joint_positions``.

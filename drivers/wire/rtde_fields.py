@@ -163,6 +163,14 @@ INPUT_FIELDS: Mapping[str, RtdeType] = _table(
 )  # fmt: skip
 """Every input (client -> controller) variable the mock accepts, name -> type."""
 
+MOCK_SERVO_HOLDS_FIELD = "urtraj_mock_servo_holds"
+"""A mock-only RTDE output (UINT64, not in UR's table): control periods inside servo streams
+in which no new servo target arrived (a stall the controller bridged by executing the previous
+target again), counted since the mock started. A real controller answers ``NOT_FOUND`` for it,
+so a client that asks learns whether it talks to the mock."""
+MOCK_OUTPUT_FIELDS: Mapping[str, RtdeType] = {MOCK_SERVO_HOLDS_FIELD: _T.UINT64}
+"""Outputs only the mock serves (:data:`OUTPUT_FIELDS` stays UR's table)."""
+
 
 @dataclass(frozen=True)
 class Recipe:
