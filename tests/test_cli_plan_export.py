@@ -191,6 +191,20 @@ def test_export_rtde_program(tmp_path: Path) -> None:
     prog = tmp_path / "r.script"
     assert main(["export", "rtde-program", "--controller", "e-series", "--out", str(prog)]) == 0
     check_program_file_rules(prog.read_text())
+    # the look-ahead program the register streamer uploads (issue 12), 0.5 s of buffer
+    from urscript.lookahead_program import render_lookahead_program
+
+    assert prog.read_text() == render_lookahead_program(controller="e-series", capacity=250)
+    assert main(["export", "rtde-program", "--controller", "cb3", "--out", str(prog),
+                 "--lookahead-samples", "40", "--register-base", "30"]) == 0  # fmt: skip
+    text = prog.read_text()
+    assert text == render_lookahead_program(controller="cb3", capacity=40, register_base=30)
+    assert "# buffer: 40 setpoints" in text and "output_int_register_35 (1 plan" in text
+    for bad in (["--lookahead-samples", "1"], ["--lookahead-samples", "1001"]):
+        prog.unlink(missing_ok=True)
+        assert main(["export", "rtde-program", "--controller", "cb3", "--out", str(prog),
+                     *bad]) == 2  # fmt: skip
+        assert not prog.exists()
     assert (
         main(
             [

@@ -1,5 +1,6 @@
 """``urtraj export``: URScript programs from a planned trajectory (``urscript``) and the RTDE
-setpoint program (``rtde-program``). Every sample is re-checked first unless ``--force``.
+look-ahead setpoint program ``urtraj stream --via registers`` uploads (``rtde-program``).
+Every sample is re-checked first unless ``--force``.
 
 The work is :mod:`urtraj.exporting`. A program larger than a controller accepts
 (:data:`urscript.file_rules.MAX_PROGRAM_BYTES`) is refused (exit 2, nothing written), naming both
@@ -43,13 +44,27 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
         "anyway, with a warning, for a controller known to accept larger programs",
     )
     r = kinds.add_parser(
-        "rtde-program", help="a program that servos to setpoints streamed over RTDE registers"
+        "rtde-program",
+        help="the look-ahead program urtraj stream --via registers runs: a ring buffer fed with "
+        "setpoints over RTDE registers, one executed per control period",
+        description="Write the look-ahead RTDE setpoint program that urtraj stream --via "
+        "registers uploads, for a client of your own. Protocol (registers, handshake, underflow "
+        "stop ramp): the program's header, urscript/lookahead_program.py and the README.",
     )
     r.add_argument("--controller", choices=sorted(CONTROLLERS), required=True)
     r.add_argument("--out", required=True, help="program file to write (PROG.script)")
     r.add_argument(
-        "--register-base", type=int, default=24, help="first register used (24-40 upper range)"
-    )
+        "--register-base", type=int, default=24,
+        help="first register b used (default 24, UR's range for RTDE clients; 0-42): doubles "
+        "b..b+23, input ints b..b+3, output ints b..b+5",
+    )  # fmt: skip
+    from drivers.stream.settings import DEFAULT_LOOKAHEAD_S
+
+    r.add_argument(
+        "--lookahead-samples", type=int, default=None, metavar="N",
+        help="ring buffer size, setpoints, 2-1000 (default: "
+        f"{DEFAULT_LOOKAHEAD_S:g} s of samples, 63 on CB3, 250 on e-Series, as the streamer)",
+    )  # fmt: skip
     r.add_argument(
         "--lookahead-s", type=float, default=0.1, help="servoj lookahead_time, s (0.03-0.2)"
     )
@@ -68,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         )  # fmt: skip
     else:
         text = rtde_program_text(controller=args.controller, register_base=args.register_base,
-                                 lookahead_time_s=args.lookahead_s, gain=args.gain)  # fmt: skip
+                                 lookahead_time_s=args.lookahead_s, gain=args.gain,
+                                 lookahead_samples=args.lookahead_samples)  # fmt: skip
     write_program(args.out, text, allow_large=getattr(args, "allow_large_program", False))
     return EXIT_OK

@@ -98,13 +98,26 @@ def _cell(sidecar: Sidecar | None) -> dict[str, Any]:
 
 
 def rtde_program_text(*, controller: str, register_base: int = 24,
-                      lookahead_time_s: float = 0.1, gain: float = 300.0) -> str:  # fmt: skip
-    """The RTDE setpoint program (raises :class:`UserError`, exit 2)."""
-    from urscript.rtde_program import render_rtde_program
+                      lookahead_time_s: float = 0.1, gain: float = 300.0,
+                      lookahead_samples: int | None = None) -> str:  # fmt: skip
+    """The look-ahead RTDE setpoint program ``urtraj stream --via registers`` uploads
+    (:func:`urscript.lookahead_program.render_lookahead_program`; protocol in that module and in
+    the template), for a client of one's own: a ring buffer of ``lookahead_samples`` setpoints
+    (None: :data:`drivers.stream.settings.DEFAULT_LOOKAHEAD_S` worth, as the streamer uses).
+    Raises :class:`UserError` (exit 2)."""
+    from drivers.stream.settings import StreamSettings
+    from urscript.controllers import get_controller
+    from urscript.lookahead_program import render_lookahead_program
 
     with _script_errors_are_bad_input():
-        return render_rtde_program(controller=controller, register_base=register_base,
-                                   lookahead_time_s=lookahead_time_s, gain=gain)  # fmt: skip
+        period = get_controller(controller).control_period_s
+        try:
+            capacity = StreamSettings(lookahead_samples=lookahead_samples).lookahead_for(period)
+        except ValueError as exc:
+            raise UserError(f"--lookahead-samples: {exc}") from None
+        return render_lookahead_program(controller=controller, capacity=capacity,
+                                        register_base=register_base,
+                                        lookahead_time_s=lookahead_time_s, gain=gain)  # fmt: skip
 
 
 def write_program(path: str | Path, text: str, *, allow_large: bool = False) -> Path:
