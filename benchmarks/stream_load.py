@@ -7,10 +7,12 @@ round-robin to the CPUs with ``--pin``), run ``urtraj stream`` (its own process,
 it), stop the busy processes, and compare the plan with the mock's recording of the stream::
 
     python benchmarks/stream_load.py [--busy 2] [--runs 5] [--controller both]
-                                     [--ways servoj,registers,program] [--pin]
+                                     [--ways servoj,registers,program] [--pin] [--rt-priority N]
 
 Per run it prints: extra, missing, holds (control periods without a new servo target, as the
-mock saw them), max deviation (largest error of a matched setpoint, rad), period p99 (ms,
+mock saw them), overwritten (setpoints the mock received but replaced by the next one before a
+tick executed them: lost, and counted missing), the stop ramp if any, max deviation (largest
+error of a matched setpoint, rad), period p99 (ms,
 command inter-arrival at the mock), and for the register way the program's buffer minimum and
 the client's late packets; then per way the medians and the count of exact runs (0 extra,
 0 missing, bit-identical). Exit status 1 when a register run is not exact.
@@ -78,11 +80,13 @@ def one_run(csv: Path, controller: str, way: str, args: argparse.Namespace,
     mock_rec, run_rec = tmp / "mock.mcap", tmp / "run.mcap"
     for p in (mock_rec, run_rec):
         p.unlink(missing_ok=True)
-    with launched_mock(controller=controller, record=mock_rec) as mock:
+    rt = ["--rt-priority", str(args.rt_priority)] if args.rt_priority else []
+    with launched_mock(controller=controller, record=mock_rec,
+                       rt_priority=args.rt_priority) as mock:  # fmt: skip
         load = busy_loops(args.busy, args.pin)
         try:
             r = _urtraj("stream", str(csv), "--host", mock.host, "--via", way, "--controller",
-                        controller, "--record", str(run_rec), "--quiet")  # fmt: skip
+                        controller, "--record", str(run_rec), "--quiet", *rt)  # fmt: skip
         finally:
             for p in load:
                 p.kill()
@@ -94,6 +98,9 @@ def one_run(csv: Path, controller: str, way: str, args: argparse.Namespace,
     return {
         "rc": r.returncode, "error": r.stderr.strip().splitlines()[-1] if r.returncode else "",
         "extra": cmp["extra_setpoints"], "missing": cmp["missing"], "holds": cmp["holds"],
+        "overwritten": cmp["overwritten"], "stop_ramp": cmp["source_counts"]["stop_ramp"],
+        "inferred_holds": meta.get("servoj.inferred_holds"),
+        "paced_waits": meta.get("servoj.paced_waits"),
         "max_deviation_rad": cmp["max_joint_error_rad"], "period_p99_s": cmp["period_p99_s"],
         "buffer_min": meta.get("delivery.buffer_min_samples"),
         "late_packets": meta.get("delivery.late_packets"),
@@ -107,8 +114,13 @@ def _row(way: str, k: int, m: dict[str, Any]) -> str:
     p99 = m["period_p99_s"]
     extra = "" if m["buffer_min"] is None else (f"  buffer min {m['buffer_min']}, late "
                                                 f"{m['late_packets']}")  # fmt: skip
+    if m["inferred_holds"] is not None:
+        extra += f"  holds inferred {m['inferred_holds']}, paced waits {m['paced_waits']}"
+    if m["stop_ramp"]:
+        extra += f"  stop ramp {m['stop_ramp']}"
     return (f"  {way:<9} run {k}: rc {m['rc']}  extra {m['extra']:>4}  missing {m['missing']:>4}"
-            f"  holds {m['holds'] if m['holds'] is not None else '-':>4}  max dev "
+            f"  holds {m['holds'] if m['holds'] is not None else '-':>4}  overwritten "
+            f"{m['overwritten'] if m['overwritten'] is not None else '-':>3}  max dev "
             f"{'-' if dev is None else f'{dev:.2e}'} rad  period p99 "
             f"{'-' if p99 is None else f'{p99 * 1e3:.2f}'} ms{extra}"
             + (f"  [{m['error']}]" if m["error"] else ""))  # fmt: skip
@@ -122,6 +134,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ways", default=",".join(WAYS))
     parser.add_argument("--pin", action="store_true", help="pin each busy loop to one CPU")
     parser.add_argument("--json", help="also write all figures here")
+    parser.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run the mock and urtraj stream at SCHED_FIFO N (0: normal)",
+    )
     args = parser.parse_args(argv)
     ways = [w for w in args.ways.split(",") if w]
     if not set(ways) <= set(WAYS) or args.busy < 0 or args.runs < 1:

@@ -30,8 +30,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from drivers.wire.mcap_records import SETPOINT_SOURCE_KEY, SOURCE_HOLD
-from drivers.wire.rtde_fields import INPUT_FIELDS, MOCK_SERVO_HOLDS_FIELD
+from drivers.wire.mcap_records import OVERWRITTEN_COMMAND, SETPOINT_SOURCE_KEY, SOURCE_HOLD
+from drivers.wire.rtde_fields import (
+    INPUT_FIELDS,
+    MOCK_SERVO_HOLDS_FIELD,
+    MOCK_SERVO_OVERWRITTEN_FIELD,
+)
 from planner.controllers import ControllerGeneration
 from planner.errors import PlannerError
 from planner.ik import ik_nearest
@@ -198,6 +202,10 @@ class Controller:
         self.holds = 0
         """Ticks of a servo stream that got no new setpoint (``hold`` commands journaled)."""
         self._pending_holds = 0
+        self.overwritten = 0
+        """Servo setpoints replaced before any tick executed them (``overwritten`` commands),
+        since the mock started; published as the mock-only RTDE output
+        :data:`~drivers.wire.rtde_fields.MOCK_SERVO_OVERWRITTEN_FIELD`."""
         self.stream_holds = 0
         """Holds inside servo streams: those a later setpoint of the same stream followed (a
         stall, not the rest after a stream's last setpoint), since the mock started; published
@@ -391,8 +399,9 @@ class Controller:
             self.stop_program("watchdog timeout")
 
     def servo(
-        self, q_rad: FloatArray, servo_time_s: float, *, tolerate_undone_steps: bool = False
-    ) -> bool:
+        self, q_rad: FloatArray, servo_time_s: float, *, tolerate_undone_steps: bool = False,
+        arrival_ns: int | None = None,
+    ) -> bool:  # fmt: skip
         """Adopt servo setpoint ``q_rad`` (6,), held ``servo_time_s`` s, from any source.
 
         The setpoint goes through the safety check of its stream (:mod:`mocks.safety`) first;
@@ -401,6 +410,12 @@ class Controller:
         or extrapolates its target when an input is late (see
         :meth:`mocks.safety.ServoSetpointChecker.check`). Non-finite values and times are the
         caller's to refuse.
+
+        A setpoint that replaces one adopted since the last tick (two arrived within one control
+        period) leaves that one never executed, as on the controller, whose script reads the
+        newest registers once per tick: it is journaled as an ``overwritten`` command with the
+        lost target at ``arrival_ns`` (the replacing setpoint's arrival, monotonic ns; default
+        the last tick's time) and counted in :attr:`overwritten`.
         """
         q = np.array(q_rad, dtype=float)
         if not isinstance(self.motion, ServoTarget):
@@ -411,7 +426,17 @@ class Controller:
         if violation is not None:
             self.protective_stop(f"Invalid setpoints: {violation.describe()}")
             return False
+        self._adopt_servo(q, self.now_ns if arrival_ns is None else arrival_ns)
+        return True
+
+    def _adopt_servo(self, q: FloatArray, arrival_ns: int) -> None:
+        """Make ``q`` (6,) rad the servo target (a checked setpoint that arrived at
+        ``arrival_ns``, monotonic ns); one adopted since the last tick is overwritten."""
         if isinstance(self.motion, ServoTarget):
+            if self.servo_fresh:
+                self.overwritten += 1
+                self.events.command(OVERWRITTEN_COMMAND, tuple(self.motion.q_target.tolist()),
+                                    arrival_ns, {"t": self.dt_s}, source="controller")  # fmt: skip
             self.motion.q_target = q
             self.stream_holds += self._pending_holds
         else:
@@ -419,7 +444,6 @@ class Controller:
             self.servo_ticks = 0
         self._pending_holds = 0
         self.servo_fresh = True
-        return True
 
     def _note_servo_tick(self, now_ns: int) -> None:
         """A tick of a servo stream: one without a new setpoint since the previous tick is a
@@ -531,6 +555,7 @@ class Controller:
         v["elbow_velocity"] = tuple(elbow_speed.tolist())
         v["timestamp"] = self.tick_count * self.dt_s
         v[MOCK_SERVO_HOLDS_FIELD] = self.stream_holds
+        v[MOCK_SERVO_OVERWRITTEN_FIELD] = self.overwritten
         v["actual_q"] = tuple(self.actual_q.tolist())
         v["actual_qd"] = tuple(self.actual_qd.tolist())
         v["target_q"] = tuple(self.target_q.tolist())

@@ -167,7 +167,7 @@ class UrRtdeControlScript:
                 except PlannerError as exc:
                     self.c.stop_program(f"runtime error: servoL: {exc}", decelerate=False)
                     return False
-            return self.c.servo(q, servo_time_s)
+            return self.c.servo(q, servo_time_s, arrival_ns=arrival_ns)
         return True
 
     # -------------------------------------------------------------- tick level

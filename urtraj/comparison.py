@@ -69,7 +69,7 @@ def compare_files(trajectory: str, recording: str, *, window_ns: tuple[int, int]
         robot = recorded
     result = compare(traj.q_rad, run["commands"], robot, traj.sample_period_s,
                      actual=run["actual"], modbus=run["modbus"],
-                     holds_ns=run["holds"])  # fmt: skip
+                     holds_ns=run["holds"], overwritten=run["overwritten"])  # fmt: skip
     result.update(recording_complete=run["complete"], recording_damage=run["damage"],
                   recording_bytes=run["file_bytes"],
                   recording_readable_bytes=run["readable_bytes"])  # fmt: skip

@@ -165,6 +165,7 @@ def run_section(
         actual=run["actual"],
         modbus=run["modbus"],
         holds_ns=run["holds"],
+        overwritten=run["overwritten"],
     )
     result["recording_complete"] = run["complete"]
     commands = run["commands"]

@@ -110,10 +110,19 @@ def run(args: argparse.Namespace) -> int:
             f"{args.via}: {s['samples_sent']} of {s['n_samples']} samples in "
             f"{s['stream_duration_s']:.3f} s"
             + _delivery_text(s)
+            + _holds_text(s)
             + (f"; recording {s['recording']}" if s["recording"] else ""),
             file=sys.stdout,
         )
     return EXIT_OK
+
+
+def _holds_text(summary: dict[str, object]) -> str:
+    """``; holds: ...`` for a servoJ run (the controller's count, or inferred), else empty."""
+    from drivers.stream.servo_timing import holds_text
+
+    text = holds_text(summary)
+    return f"; {text}" if text else ""
 
 
 def _delivery_text(summary: dict[str, object]) -> str:

@@ -63,6 +63,7 @@ from drivers.analysis.pairing import (
     recorded_sample_indices,
 )
 from drivers.wire.mcap_records import (
+    OVERWRITTEN_COMMAND,
     SETPOINT_SOURCE_KEY,
     SETPOINT_SOURCES,
     SOURCE_EXTRAPOLATION,
@@ -87,6 +88,8 @@ MAX_LISTED = 20
 """Longest ``missing_sample_ranges`` / ``extras`` list in a result (counts stay complete)."""
 MAX_LISTED_RUNS = 200
 """Longest ``source_runs`` list in a result (``source_counts`` stays complete)."""
+_OVERWRITE_LOOKBACK = 8
+"""How many commands before an ``overwritten`` marker's time are searched for its target."""
 SOURCE_EXTRA = "extra"
 """The class of a command that is no planned sample and no declared invention."""
 MAX_TRACKING_LAG_S = 0.3
@@ -287,6 +290,30 @@ def _source_timeline(command_kinds: IntArray, sample_of: IntArray, cns: IntArray
     return counts, runs, starts.size <= MAX_LISTED_RUNS
 
 
+def _overwritten_commands(all_ns: IntArray, all_q: FloatArray,
+                          overwritten: tuple[IntArray, FloatArray]) -> IntArray:  # fmt: skip
+    """Indices (unique, ascending) of the commands (arrival-sorted ``all_ns`` (M,), ``all_q``
+    (M, 6)) that the ``overwritten`` markers (ns (W,), q (W, 6)) name: for each, the last
+    command received before the marker's time (the replacing setpoint's arrival) with the
+    marker's target."""
+    w_ns = np.asarray(overwritten[0], dtype=np.int64)
+    w_q = np.asarray(overwritten[1], dtype=float).reshape(-1, 6)
+    if w_ns.size == 0 or all_ns.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    # candidates: the commands received up to the marker's time, from the one before the newest
+    # back (packages read in one go share an arrival time), the newest (the replacing setpoint
+    # itself, which holds the lost target only when both are equal) last
+    last = np.searchsorted(all_ns, w_ns, side="right") - 1
+    found = np.full(w_ns.size, -1, dtype=np.int64)
+    for back in (*range(1, _OVERWRITE_LOOKBACK + 1), 0):
+        j = last - back
+        todo = (found < 0) & (j >= 0)
+        hit = np.zeros(w_ns.size, dtype=bool)
+        hit[todo] = np.all(all_q[j[todo]] == w_q[todo], axis=1)
+        found[hit] = j[hit]
+    return np.unique(found[found >= 0]).astype(np.int64)
+
+
 def sources_text(result: Mapping[str, Any]) -> str:
     """One line naming how many commands each source gave, e.g. ``setpoints: 412 plan
     samples, 0 holds, 0 extrapolations, 0 other extras; stop ramp (37 setpoints) after sample
@@ -302,6 +329,11 @@ def sources_text(result: Mapping[str, Any]) -> str:
         )
     if c.get(SOURCE_STOP_RAMP, 0) == 0:
         line += ", no stop ramp"
+    if result.get("overwritten") is not None:
+        line += (
+            f"; {result['overwritten']} received but overwritten before the controller "
+            "executed them"
+        )
     return line
 
 
@@ -366,6 +398,7 @@ def compare(
     planned_q: FloatArray, commands: Sequence[CommandRecord], robot: RobotModel,
     control_period_s: float, *, actual: tuple[IntArray, FloatArray] | None = None,
     modbus: tuple[IntArray, FloatArray] | None = None, holds_ns: IntArray | None = None,
+    overwritten: tuple[IntArray, FloatArray] | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """The comparison (see the module docstring) of ``planned_q`` (N, 6) rad with ``commands``.
 
@@ -374,6 +407,11 @@ def compare(
     ``holds_ns``: times (ns, (H,)) of the controller's ``hold`` commands (a control period
     that got no new servo target); ``holds`` counts those from the first to the last streaming
     command (a hold is neither missing nor extra), None when not given.
+    ``overwritten``: (times ns (W,), targets (W, 6) rad) of the controller's ``overwritten``
+    commands: a setpoint received and replaced by the next before any tick executed it. The
+    command each names (the one received just before that time with that target) is taken as
+    never executed: its sample is missing unless commanded again; ``overwritten`` counts them
+    (None when not given).
     """
     planned_q = np.asarray(planned_q, dtype=float)
     n = planned_q.shape[0]
@@ -382,6 +420,14 @@ def compare(
     everything = [commands[j] for j in order]
     all_ns = all_ns[order]
     all_q = np.array([c.q_rad for c in everything], dtype=float).reshape(-1, 6)
+    n_overwritten: int | None = None
+    if overwritten is not None:
+        lost = _overwritten_commands(all_ns, all_q, overwritten)
+        n_overwritten = int(lost.size)
+        keep = np.ones(len(everything), dtype=bool)
+        keep[lost] = False
+        everything = [c for c, k in zip(everything, keep, strict=True) if k]
+        all_ns, all_q = all_ns[keep], all_q[keep]
     declared = np.array([declared_source(c) for c in everything], dtype=object)
     is_ramp = np.asarray(declared == SOURCE_STOP_RAMP, dtype=bool).reshape(-1)
     commands = [c for c, r in zip(everything, is_ramp, strict=True) if not r]
@@ -415,6 +461,7 @@ def compare(
         "farthest_extra": None,
         "control_period_s": float(control_period_s),
         "holds": None if holds_ns is None else count_holds(holds_ns, all_ns),
+        "overwritten": n_overwritten,
         "source_counts": counts, "source_runs": runs, "source_runs_complete": runs_complete,
         "stop_ramps": [{"after_sample": r["after_sample"], "setpoints": r["commands"],
                         "t_s": r["t_s"]} for r in runs if r["source"] == SOURCE_STOP_RAMP],
@@ -467,6 +514,7 @@ def load_run(path: str | Path, window_ns: tuple[int, int] | None = None) -> dict
     """Streaming commands, actual state and Modbus samples of a recording (within a window).
 
     Returns ``{"commands", "holds" (ns of the controller's ``hold`` commands, (H,)),
+    "overwritten" ((ns (W,), q (W, 6)) of its ``overwritten`` commands),
     "actual", "modbus", "metadata", "complete", "damage",
     "file_bytes", "readable_bytes"}`` (actual/modbus are ``(ns, q)`` arrays or None; damage is
     :attr:`drivers.wire.mcap_reader.Recording.damage`). Raises
@@ -483,9 +531,15 @@ def load_run(path: str | Path, window_ns: tuple[int, int] | None = None) -> dict
     except ValueError as exc:
         raise RecordingCorruptError(f"bad message on {COMMANDS_TOPIC}: {exc}", path=path) from None
     commands = streaming_commands(recorded, window_ns)
-    holds = np.array([c.arrival_ns for c in recorded if c.command == HOLD_COMMAND and
-                      (window_ns is None or window_ns[0] <= c.arrival_ns <= window_ns[1])],
+
+    def inside(c: CommandRecord) -> bool:
+        return window_ns is None or window_ns[0] <= c.arrival_ns <= window_ns[1]
+
+    holds = np.array([c.arrival_ns for c in recorded if c.command == HOLD_COMMAND and inside(c)],
                      dtype=np.int64)  # fmt: skip
+    lost = [c for c in recorded if c.command == OVERWRITTEN_COMMAND and inside(c)]
+    overwritten = (np.array([c.arrival_ns for c in lost], dtype=np.int64),
+                   np.array([c.q_rad for c in lost], dtype=float).reshape(-1, 6))  # fmt: skip
     late = [c.arrival_ns for c in commands if c.arrival_ns > MAX_TIME_NS]
     late += [m.monotonic_ns for m in rec.messages if m.monotonic_ns > MAX_TIME_NS]
     if late:
@@ -507,7 +561,7 @@ def load_run(path: str | Path, window_ns: tuple[int, int] | None = None) -> dict
             raise RecordingCorruptError(f"{topic}: {key} is not 6 joint values", path=path)
         return ns, q
 
-    return {"commands": commands, "holds": holds,
+    return {"commands": commands, "holds": holds, "overwritten": overwritten,
             "actual": series(JOINTS_TOPIC, "actual_q_rad"),
             "modbus": series(MODBUS_TOPIC, "q_rad"), "metadata": dict(rec.metadata),
             "complete": rec.complete, "damage": rec.damage, "file_bytes": rec.file_bytes,

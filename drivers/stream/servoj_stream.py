@@ -39,9 +39,11 @@ from drivers.record.run_recording import RunLog, now_ns
 from drivers.stream import worker_link as wl
 from drivers.stream.preflight import CheckedTrajectory, ControllerNotReady
 from drivers.stream.program_upload import stop_robot
+from drivers.stream.rtde_client import RtdeClient, RtdeConnectionLost, RtdeSetupError
 from drivers.stream.settings import StreamSettings
 from drivers.stream.stream_run import StreamAborted
 from drivers.wire.mcap_records import EventLevel
+from drivers.wire.rtde_fields import MOCK_SERVO_HOLDS_FIELD
 
 WORKER_START_S = 30.0
 """Deadline for the worker's first line (a Python start with numpy and ur_rtde imports), s."""
@@ -52,6 +54,10 @@ EXIT_GRACE_S = 10.0
 CONNECT_PHASES = ("start", "connect_receive", "connect_control")
 POLL_S = 0.05
 """How often the supervisor checks the worker's deadline, s."""
+HOLDS_READ_TIMEOUT_S = 2.0
+"""Longest wait for the controller's hold count before and after a stream, s."""
+HOLDS_READ_RATE_HZ = 125.0
+"""Output rate asked for that one package, Hz (every generation serves it)."""
 
 
 class ServoConnectionError(DriverError):
@@ -160,6 +166,8 @@ class _Supervisor:
     def result(self, returncode: int | None, stderr: str) -> int:
         """The worker's outcome as a return value or the matching exception."""
         out = self.outcome
+        if out is not None and isinstance(out.get("timing"), dict):
+            self.log.stats.update(out["timing"])
         if out is None:
             tail = " ".join(stderr.strip().splitlines()[-3:])[-300:]
             stop = stop_robot(self.host)
@@ -195,14 +203,48 @@ def _worker_env() -> dict[str, str]:
     return env
 
 
+def controller_servo_holds(host: str, timeout_s: float = HOLDS_READ_TIMEOUT_S) -> int | None:
+    """The controller's own count of servo holds (:data:`MOCK_SERVO_HOLDS_FIELD`, served by the
+    mock), or None when it has none (a real controller answers NOT_FOUND) or does not answer
+    within ``timeout_s``."""
+    try:
+        with RtdeClient(host, timeout_s=timeout_s) as client:
+            client.setup_outputs([MOCK_SERVO_HOLDS_FIELD], HOLDS_READ_RATE_HZ)
+            client.start()
+            return int(client.receive()[MOCK_SERVO_HOLDS_FIELD])  # type: ignore[call-overload]
+    except (RtdeSetupError, RtdeConnectionLost, OSError):
+        return None
+
+
 def stream_servoj(host: str, run: CheckedTrajectory, log: RunLog,
                   settings: StreamSettings) -> int:  # fmt: skip
     """Stream ``run.trajectory`` with servoJ; returns the setpoints sent (N when complete).
 
-    ``log`` receives every sent setpoint, actual state and event as the worker reports them.
+    ``log`` receives every sent setpoint, actual state and event as the worker reports them,
+    and in its stats the worker's :class:`drivers.stream.servo_timing.ServoTiming` and
+    ``servoj.controller_holds``: the holds the controller counted during the stream, when it
+    counts them (the mock, :func:`controller_servo_holds`; on a real controller only the
+    holds inferred from its timestamps are known).
     Raises :class:`drivers.stream.preflight.PreflightError` (nothing moved),
     :class:`ServoConnectionError`, or :class:`StreamAborted` (the robot was stopped).
     """
+    holds_before = controller_servo_holds(host)
+    try:
+        return _stream_servoj(host, run, log, settings)
+    finally:
+        if holds_before is not None:
+            holds_after = controller_servo_holds(host)
+            if holds_after is not None:
+                log.stats["servoj.controller_holds"] = holds_after - holds_before
+                log.event(
+                    "holds",
+                    f"the controller counted {holds_after - holds_before} "
+                    "holds (ticks without a new servo target) in the stream",
+                )
+
+
+def _stream_servoj(host: str, run: CheckedTrajectory, log: RunLog,
+                   settings: StreamSettings) -> int:  # fmt: skip
     sup = _Supervisor(host, run, log, settings)
     with tempfile.TemporaryDirectory(prefix="urtraj-servoj-") as tmp:
         q_path, job_path = Path(tmp) / "q.npy", Path(tmp) / "job.json"

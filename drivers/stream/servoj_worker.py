@@ -16,7 +16,9 @@ Sequence (:func:`stream_here`):
 4. everything the loop needs is prepared, then ``setWatchdog`` (the control script stops if
    packets stop), then for every sample ``initPeriod()`` / ``servoJ(q_k, 0, 0, period,
    lookahead, gain)`` / ``waitPeriod()`` on an absolute schedule phase-locked to the
-   controller's ticks (:func:`phase_locked_start`); every period the deviation monitor compares
+   controller's ticks (:func:`phase_locked_start`), each send also paced by the controller's
+   timestamps: never two setpoints within one controller tick
+   (:mod:`drivers.stream.servo_timing`); every period the deviation monitor compares
    ``actual_q`` with the last commanded samples and the connection and protective-stop state
    are checked;
 5. ``servoStop`` and ``stopScript``.
@@ -53,6 +55,7 @@ from drivers.stream.preflight import (
     check_start_distance,
 )
 from drivers.stream.program_upload import stop_robot
+from drivers.stream.servo_timing import ServoTiming, next_trigger_s
 from drivers.stream.settings import StreamSettings
 from drivers.wire.mcap_records import EventLevel
 
@@ -62,6 +65,9 @@ APPROACH_MARGIN_S = 10.0
 """Deadline of the approach moveJ on top of twice its planned duration, s."""
 STOP_DEADLINE_S = 10.0
 """Deadline of servoStop / stopScript / disconnect at the end of a run, s."""
+WATCHDOG_KICK_FRACTION = 0.25
+"""While a send waits for the controller's next tick, ur_rtde's watchdog is kicked every this
+fraction of its period (25 ms at 10 Hz)."""
 
 
 class WorkerAbort(DriverError):
@@ -82,6 +88,8 @@ class Link:
 
     out: IO[str]
     sent_count: int = 0
+    timing: dict[str, Any] | None = None
+    """The stream's :class:`drivers.stream.servo_timing.ServoTiming` stats, once it ended."""
     lost: bool = False
     """The supervisor went away (the pipe broke): the stream must stop."""
 
@@ -259,6 +267,9 @@ def _servo_loop(control: Any, receive: Any, q_plan: FloatArray, rows: list[list[
     link.event("stream_start", f"servoJ {n} samples every {period:g} s, lookahead {look:g} s, "
                                f"gain {gain:g}")  # fmt: skip
     previous_send = time.monotonic()
+    triggers = np.zeros(n)  # the controller timestamp each setpoint was sent on, s
+    need_s = -math.inf  # the earliest controller timestamp the next send may go on, s
+    waits, max_wait_s = 0, 0.0
     k = 0
     try:
         for k in range(n):
@@ -267,7 +278,14 @@ def _servo_loop(control: Any, receive: Any, q_plan: FloatArray, rows: list[list[
             if now - t_start > dt / 2:  # late by more than half a period (a stall): re-anchor,
                 start += ((now - t_start) // dt + 1) * dt  # keep the phase, never burst
                 t_start = start + k * dt
+            trigger = receive.getTimestamp()
+            if trigger < need_s:  # the controller has not ticked since the previous send
+                waited_from = time.monotonic()
+                trigger = _wait_for_tick(control, receive, need_s, period, settings, abort)
+                waits, max_wait_s = waits + 1, max(max_wait_s, time.monotonic() - waited_from)
             control.servoJ(rows[k], 0.0, 0.0, period, look, gain)
+            triggers[k] = trigger
+            need_s = next_trigger_s(trigger, receive.getTimestamp(), period)
             send_ns = now_ns()
             gap_s, previous_send = time.monotonic() - previous_send, time.monotonic()
             link.sent(send_ns, k)
@@ -294,9 +312,42 @@ def _servo_loop(control: Any, receive: Any, q_plan: FloatArray, rows: list[list[
             control.waitPeriod(t_start)
     except KeyboardInterrupt:
         raise abort("interrupted", "interrupted (Ctrl-C)", True) from None
+    finally:
+        timing = ServoTiming.from_triggers(triggers[: link.sent_count], period, waits, max_wait_s)
+        link.timing = timing.as_stats()
     link.mark(False)
-    link.event("stream_end", f"{n} of {n} samples sent")
+    link.event("stream_end", f"{n} of {n} samples sent; {timing.inferred_holds} holds inferred "
+                             f"from the controller's timestamps, {waits} sends waited for the "
+                             "controller's next tick")  # fmt: skip
     return n
+
+
+def _wait_for_tick(control: Any, receive: Any, need_s: float, period_s: float,
+                   settings: StreamSettings, abort: Any) -> float:  # fmt: skip
+    """Poll the controller's timestamp until it reaches ``need_s`` (s); returns it.
+
+    A wait longer than :data:`WATCHDOG_KICK_FRACTION` of ur_rtde's watchdog period kicks the
+    watchdog (``kickWatchdog``: no setpoint, the controller holds its target), so a controller
+    that publishes its ticks late does not stop the script for the packets the wait withheld.
+    Raises the :class:`WorkerAbort` made by ``abort`` when no new tick comes within
+    ``stale_state_s``.
+    """
+    start = time.monotonic()
+    deadline = start + settings.stale_state_s
+    kick_s = WATCHDOG_KICK_FRACTION / settings.watchdog_hz if settings.watchdog_hz > 0 else math.inf
+    next_kick = start + kick_s
+    while True:
+        stamp = float(receive.getTimestamp())
+        if stamp >= need_s:
+            return stamp
+        now = time.monotonic()
+        if now > deadline:
+            raise abort("dropped", f"no new robot state for {settings.stale_state_s:g} s "
+                        "(the controller's timestamp stopped)", False)  # fmt: skip
+        if now >= next_kick:
+            control.kickWatchdog()
+            next_kick = now + kick_s
+        time.sleep(period_s / 20)
 
 
 def run_job(job_path: Path, out: IO[str]) -> int:
@@ -307,10 +358,11 @@ def run_job(job_path: Path, out: IO[str]) -> int:
     link = Link(out)
     try:
         sent = stream_here(job["host"], q_plan, float(job["period_s"]), link, settings)
-        link.outcome({"sent": sent})
+        link.outcome({"sent": sent, "timing": link.timing or {}})
     except WorkerAbort as exc:
         link.outcome({"abort": {"reason": exc.reason, "detail": exc.detail,
-                                "sample": exc.sample, "stop_sent": exc.stop_sent}})  # fmt: skip
+                                "sample": exc.sample, "stop_sent": exc.stop_sent},
+                      "timing": link.timing or {}})  # fmt: skip
     except (PreflightError, WorkerConnectionError, DriverError) as exc:
         if isinstance(exc, ControllerNotReady):
             link.outcome({"error": {"kind": "not_ready", "message": exc.reason}})

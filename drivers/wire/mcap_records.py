@@ -117,6 +117,10 @@ SOURCE_EXTRAPOLATION = "extrapolation"
 SOURCE_STOP_RAMP = "stop_ramp"
 """The program decelerated the arm to rest after its buffer ran empty."""
 SETPOINT_SOURCES = (SOURCE_PLAN, SOURCE_HOLD, SOURCE_EXTRAPOLATION, SOURCE_STOP_RAMP)
+OVERWRITTEN_COMMAND = "overwritten"
+"""What the mock records when a servo setpoint is replaced before any tick executed it: the lost
+target, at the arrival of the setpoint that replaced it (the setpoint's own record stays, it was
+received; a comparison takes it as never executed)."""
 """Every source of a commanded setpoint, in report order."""
 
 

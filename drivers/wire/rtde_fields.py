@@ -168,7 +168,14 @@ MOCK_SERVO_HOLDS_FIELD = "urtraj_mock_servo_holds"
 in which no new servo target arrived (a stall the controller bridged by executing the previous
 target again), counted since the mock started. A real controller answers ``NOT_FOUND`` for it,
 so a client that asks learns whether it talks to the mock."""
-MOCK_OUTPUT_FIELDS: Mapping[str, RtdeType] = {MOCK_SERVO_HOLDS_FIELD: _T.UINT64}
+MOCK_SERVO_OVERWRITTEN_FIELD = "urtraj_mock_servo_overwritten"
+"""A mock-only RTDE output (UINT64): servo setpoints replaced by a newer one before any control
+tick executed them (two arrived within one period: the first is lost, as on a controller),
+counted since the mock started."""
+MOCK_OUTPUT_FIELDS: Mapping[str, RtdeType] = {
+    MOCK_SERVO_HOLDS_FIELD: _T.UINT64,
+    MOCK_SERVO_OVERWRITTEN_FIELD: _T.UINT64,
+}
 """Outputs only the mock serves (:data:`OUTPUT_FIELDS` stays UR's table)."""
 
 
