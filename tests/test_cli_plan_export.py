@@ -191,10 +191,10 @@ def test_export_rtde_program(tmp_path: Path) -> None:
     prog = tmp_path / "r.script"
     assert main(["export", "rtde-program", "--controller", "e-series", "--out", str(prog)]) == 0
     check_program_file_rules(prog.read_text())
-    # the look-ahead program the register streamer uploads (issue 12), 0.5 s of buffer
+    # the look-ahead program the register streamer uploads (issue 12), 0.8 s of buffer
     from urscript.lookahead_program import render_lookahead_program
 
-    assert prog.read_text() == render_lookahead_program(controller="e-series", capacity=250)
+    assert prog.read_text() == render_lookahead_program(controller="e-series", capacity=400)
     assert main(["export", "rtde-program", "--controller", "cb3", "--out", str(prog),
                  "--lookahead-samples", "40", "--register-base", "30"]) == 0  # fmt: skip
     text = prog.read_text()

@@ -49,6 +49,15 @@ def stream_and_compare(tmp_path: Path, way: str, controller: str) -> tuple[dict,
             "/robot/tcp_pose", "/events"} <= rec.topics  # fmt: skip
     meta = rec.metadata["urtraj.recording"]
     assert meta["way"] == way and meta["controller"] == controller and "version.ur-rtde" in meta
+    if way == "servoj":  # the summary names the holds the mock counted, as compare counts them
+        held = compare(traj.q_rad, theirs_run["commands"], ROBOTS[controller],
+                       PERIODS_S[controller], holds_ns=theirs_run["holds"],
+                       overwritten=theirs_run["overwritten"])  # fmt: skip
+        assert f"holds: {held['holds']} (counted by the controller; " in r.stdout, r.stdout
+        run_meta = rec.metadata["urtraj.run"]
+        assert int(run_meta["servoj.controller_holds"]) == held["holds"]
+        assert int(run_meta["servoj.samples"]) == traj.n_samples
+        assert held["overwritten"] is not None
     return ours, theirs
 
 
@@ -61,6 +70,25 @@ def test_servoj_commands_every_sample_bit_identical(tmp_path: Path, controller: 
     period = PERIODS_S[controller]
     assert abs(theirs["period_p50_s"] - period) < 0.25 * period
     assert theirs["tracking_max_error_rad"] < 0.05
+
+
+def test_servoj_rt_priority_reaches_the_worker(tmp_path: Path) -> None:
+    traj = smooth_trajectory(0.5, PERIODS_S["cb3"], ROBOTS["cb3"])
+    csv = write_csv(traj, tmp_path / "t.csv")
+    run_rec = tmp_path / "run.mcap"
+    with running_mock("--controller", "cb3") as mock:
+        r = run_urtraj("stream", str(csv), "--host", mock.host, "--via", "servoj",
+                       "--rt-priority", "3", "--record", str(run_rec),
+                       timeout_s=6 * TIMEOUT_UNIT_S)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    texts = [m.message["message"] for m in read_messages(run_rec).on_topic("/events")]
+    mine = [t for t in texts if "SCHED_FIFO 3" in t and not t.startswith("servoJ worker")]
+    worker = [t for t in texts if t.startswith("servoJ worker scheduling")]
+    assert len(mine) == 1 and len(worker) == 1, texts
+    if "refused" in mine[0]:  # without the privilege: both run at normal priority
+        assert "SCHED_OTHER" in worker[0]
+    else:
+        assert worker[0] == "servoJ worker scheduling: SCHED_FIFO 3"
 
 
 def test_program_upload_runs_every_sample(tmp_path: Path) -> None:

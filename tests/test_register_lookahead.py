@@ -55,9 +55,9 @@ def test_a_register_stream_beside_a_busy_loop_executes_every_sample_once(tmp_pat
     servoed = np.array([c.q_rad for c in read_commands(mock_rec) if c.command == "servoj"])
     assert np.array_equal(servoed, traj.q_rad)
     meta = read_messages(run_rec).metadata["urtraj.run"]
-    assert int(meta["delivery.lookahead_samples"]) == 63  # 0.5 s at 125 Hz
-    assert 0 < int(meta["delivery.buffer_min_samples"]) <= 63
-    assert float(meta["delivery.lead_p99_s"]) <= 63 * PERIOD_S + 1e-9
+    assert int(meta["delivery.lookahead_samples"]) == 100  # 0.8 s at 125 Hz
+    assert 0 < int(meta["delivery.buffer_min_samples"]) <= 100
+    assert float(meta["delivery.lead_p99_s"]) <= 100 * PERIOD_S + 1e-9
 
 
 def test_a_paused_client_underflows_into_a_stop_ramp(tmp_path: Path) -> None:
@@ -146,8 +146,8 @@ def test_lookahead_program_parameters_are_checked() -> None:
             render_lookahead_program(controller="cb3", capacity=bad)
     with pytest.raises(ValueError, match="lookahead_samples = 1 is outside 2-1000 samples"):
         StreamSettings(lookahead_samples=1)
-    assert StreamSettings().lookahead_for(0.008) == 63
-    assert StreamSettings().lookahead_for(0.002) == 250
+    assert StreamSettings().lookahead_for(0.008) == 100
+    assert StreamSettings().lookahead_for(0.002) == 400
     assert StreamSettings(lookahead_samples=30).lookahead_for(0.002) == 30
 
 

@@ -63,7 +63,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     r.add_argument(
         "--lookahead-samples", type=int, default=None, metavar="N",
         help="ring buffer size, setpoints, 2-1000 (default: "
-        f"{DEFAULT_LOOKAHEAD_S:g} s of samples, 63 on CB3, 250 on e-Series, as the streamer)",
+        f"{DEFAULT_LOOKAHEAD_S:g} s of samples, 100 on CB3, 400 on e-Series, as the streamer)",
     )  # fmt: skip
     r.add_argument(
         "--lookahead-s", type=float, default=0.1, help="servoj lookahead_time, s (0.03-0.2)"

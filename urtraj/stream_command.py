@@ -68,7 +68,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--lookahead-samples", type=int, default=None, metavar="N",
                    help="registers: setpoints kept buffered in the robot program ahead of the "
                         f"one executing, 2-1000 (default: {DEFAULT_LOOKAHEAD_S:g} s of samples, "
-                        "63 on CB3, 250 on e-Series)")  # fmt: skip
+                        "100 on CB3, 400 on e-Series)")  # fmt: skip
     p.add_argument("--force", action="store_true", help="skip the per-sample limit check")
     p.add_argument(
         "--calibration", metavar="CAL.toml", default=None,

@@ -134,6 +134,18 @@ def receive_status(receive: Any) -> ControllerStatus:
     )  # fmt: skip
 
 
+def _scheduling() -> str:
+    """This process's scheduling policy, e.g. ``SCHED_FIFO 10`` (inherited from the command's
+    ``--rt-priority``) or ``SCHED_OTHER``."""
+    if not hasattr(os, "sched_getscheduler"):
+        return "unknown (no sched_getscheduler on this platform)"
+    policy = os.sched_getscheduler(0)
+    if policy in (os.SCHED_FIFO, os.SCHED_RR):
+        name = "SCHED_FIFO" if policy == os.SCHED_FIFO else "SCHED_RR"
+        return f"{name} {os.sched_getparam(0).sched_priority}"
+    return "SCHED_OTHER"
+
+
 def _connect(factory: Any, host: str, what: str) -> Any:
     try:
         return factory(host)
@@ -152,6 +164,7 @@ def stream_here(host: str, q_plan: FloatArray, period_s: float, link: Link,
     import rtde_receive
 
     n = q_plan.shape[0]
+    link.event("rt_priority", f"servoJ worker scheduling: {_scheduling()}")
     connect_s = settings.connect_timeout_s
     link.phase("connect_receive", connect_s)
     receive = _connect(rtde_receive.RTDEReceiveInterface, host, "receive")

@@ -30,11 +30,13 @@ setpoint sent in its own period."""
 #: setpoints per package, ints b .. b+4): at least one setpoint must fit.
 REGISTERS_PER_STREAM = 6
 
-DEFAULT_LOOKAHEAD_S = 0.5
-"""Register way: the program's default buffer, as a time, s (63 samples on CB3, 250 on
+DEFAULT_LOOKAHEAD_S = 0.8
+"""Register way: the program's default buffer, as a time, s (100 samples on CB3, 400 on
 e-Series). Measured on a 2-core machine with two busy loops beside client and mock (paper plan):
-the client's lead dipped by up to 40 ms at 125 Hz and up to 190 ms at 500 Hz; a 128 ms buffer
-underflowed at 500 Hz."""
+with other work beside them as well (load average 2-4) the client's lead dipped by up to 40 ms
+at 125 Hz and up to 190 ms at 500 Hz, and a 128 ms buffer underflowed at 500 Hz; at load
+average 7-9 a 0.5 s buffer underflowed at 500 Hz in 2 of 5 runs (the client fell 250 samples
+behind) and dipped to 62 of 250 in a third."""
 LOOKAHEAD_SAMPLES_RANGE = (2, 1000)
 
 
