@@ -342,8 +342,8 @@ def _wait_for_tick(control: Any, receive: Any, need_s: float, period_s: float,
     A wait longer than :data:`WATCHDOG_KICK_FRACTION` of ur_rtde's watchdog period kicks the
     watchdog (``kickWatchdog``: no setpoint, the controller holds its target), so a controller
     that publishes its ticks late does not stop the script for the packets the wait withheld.
-    Raises the :class:`WorkerAbort` made by ``abort`` when no new tick comes within
-    ``stale_state_s``.
+    Raises the :class:`WorkerAbort` made by ``abort`` when the connection drops or no new
+    tick comes within ``stale_state_s``.
     """
     start = time.monotonic()
     deadline = start + settings.stale_state_s
@@ -353,6 +353,8 @@ def _wait_for_tick(control: Any, receive: Any, need_s: float, period_s: float,
         stamp = float(receive.getTimestamp())
         if stamp >= need_s:
             return stamp
+        if not (control.isConnected() and receive.isConnected()):
+            raise abort("dropped", "the RTDE connection to the controller was lost", False)
         now = time.monotonic()
         if now > deadline:
             raise abort("dropped", f"no new robot state for {settings.stale_state_s:g} s "
