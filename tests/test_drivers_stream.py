@@ -73,7 +73,7 @@ def test_servoj_commands_every_sample_bit_identical(tmp_path: Path, controller: 
 
 
 def test_servoj_rt_priority_reaches_the_worker(tmp_path: Path) -> None:
-    traj = smooth_trajectory(0.5, PERIODS_S["cb3"], ROBOTS["cb3"])
+    traj = smooth_trajectory(2.0, PERIODS_S["cb3"], ROBOTS["cb3"])
     csv = write_csv(traj, tmp_path / "t.csv")
     run_rec = tmp_path / "run.mcap"
     with running_mock("--controller", "cb3") as mock:
