@@ -55,9 +55,9 @@ def test_a_register_stream_beside_a_busy_loop_executes_every_sample_once(tmp_pat
     servoed = np.array([c.q_rad for c in read_commands(mock_rec) if c.command == "servoj"])
     assert np.array_equal(servoed, traj.q_rad)
     meta = read_messages(run_rec).metadata["urtraj.run"]
-    assert int(meta["delivery.lookahead_samples"]) == 63  # 0.5 s at 125 Hz
-    assert 0 < int(meta["delivery.buffer_min_samples"]) <= 63
-    assert float(meta["delivery.lead_p99_s"]) <= 63 * PERIOD_S + 1e-9
+    assert int(meta["delivery.lookahead_samples"]) == 100  # 0.8 s at 125 Hz
+    assert 0 < int(meta["delivery.buffer_min_samples"]) <= 100
+    assert float(meta["delivery.lead_p99_s"]) <= 100 * PERIOD_S + 1e-9
 
 
 def test_a_paused_client_underflows_into_a_stop_ramp(tmp_path: Path) -> None:
@@ -104,6 +104,26 @@ def test_a_paused_client_underflows_into_a_stop_ramp(tmp_path: Path) -> None:
     speed = np.abs(last).max() / PERIOD_S
     decel = (np.abs(np.diff(np.concatenate([[1.0], scale]))) * speed / PERIOD_S).max()
     assert decel <= 4.0 + 1e-6  # the program's ramp deceleration, rad/s^2
+    # compare: every recorded command classified by its source; the ramp is no extra
+    run = load_run(mock_rec)
+    result = compare(traj.q_rad, run["commands"], UR5, PERIOD_S, holds_ns=run["holds"])
+    n_ramp = len(servoed) - k
+    counts = dict(result["source_counts"])
+    # (a hold is a tick the mock's interpreter thread missed on a loaded machine: the arm
+    # re-executes its target; it neither adds nor loses a setpoint)
+    assert counts.pop("hold") == result["holds"]
+    assert counts == {"plan": k, "extrapolation": 0, "stop_ramp": n_ramp, "extra": 0}
+    assert result["extra_setpoints"] == 0 and result["missing"] == traj.n_samples - k
+    assert result["max_joint_error_rad"] == 0.0
+    assert result["stop_ramps"] == [{"after_sample": k - 1, "setpoints": n_ramp,
+                                     "t_s": result["source_runs"][-1]["t_s"]}]  # fmt: skip
+    runs = [r for r in result["source_runs"] if r["source"] != "hold"]
+    assert [r["source"] for r in runs] == ["plan"] * (len(runs) - 1) + ["stop_ramp"]
+    assert runs[0]["first_sample"] == 0 and runs[-2]["last_sample"] == k - 1
+    assert f"stop ramp ({n_ramp} setpoints) after sample {k - 1}" in result["sources_text"]
+    ramp_sources = {c.extra.get("setpoint_source") for c in read_commands(mock_rec)
+                    if c.command == "servoj"}  # fmt: skip
+    assert ramp_sources == {"plan", "stop_ramp"}
 
 
 def test_lookahead_program_parameters_are_checked() -> None:
@@ -126,8 +146,8 @@ def test_lookahead_program_parameters_are_checked() -> None:
             render_lookahead_program(controller="cb3", capacity=bad)
     with pytest.raises(ValueError, match="lookahead_samples = 1 is outside 2-1000 samples"):
         StreamSettings(lookahead_samples=1)
-    assert StreamSettings().lookahead_for(0.008) == 63
-    assert StreamSettings().lookahead_for(0.002) == 250
+    assert StreamSettings().lookahead_for(0.008) == 100
+    assert StreamSettings().lookahead_for(0.002) == 400
     assert StreamSettings(lookahead_samples=30).lookahead_for(0.002) == 30
 
 

@@ -70,7 +70,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--lookahead-samples", type=int, default=None, metavar="N",
                    help="registers: setpoints kept buffered in the robot program ahead of the "
                         f"one executing, 2-1000 (default: {DEFAULT_LOOKAHEAD_S:g} s of samples, "
-                        "63 on CB3, 250 on e-Series)")  # fmt: skip
+                        "100 on CB3, 400 on e-Series)")  # fmt: skip
     p.add_argument("--force", action="store_true",
                    help="skip the per-sample limit check and the comparison of the robot's "
                    "model and calibration with the plan's")  # fmt: skip
@@ -114,10 +114,19 @@ def run(args: argparse.Namespace) -> int:
             f"{args.via}: {s['samples_sent']} of {s['n_samples']} samples in "
             f"{s['stream_duration_s']:.3f} s"
             + _delivery_text(s)
+            + _holds_text(s)
             + (f"; recording {s['recording']}" if s["recording"] else ""),
             file=sys.stdout,
         )
     return EXIT_OK
+
+
+def _holds_text(summary: dict[str, object]) -> str:
+    """``; holds: ...`` for a servoJ run (the controller's count, or inferred), else empty."""
+    from drivers.stream.servo_timing import holds_text
+
+    text = holds_text(summary)
+    return f"; {text}" if text else ""
 
 
 def _delivery_text(summary: dict[str, object]) -> str:
