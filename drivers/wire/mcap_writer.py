@@ -37,7 +37,9 @@ from __future__ import annotations
 
 import errno
 import json
+import math
 import os
+import struct
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -45,6 +47,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from drivers.wire.mcap_reader import RecordedMessage, Recording, read_commands, read_messages
@@ -70,10 +74,118 @@ from drivers.wire.mcap_records import (
     decode_joint_value,
     encode_joint_value,
     rotvec_to_quaternion_xyzw,
-    six_floats,
     timestamp_from_ns,
 )
 from drivers.wire.mcap_schemas import UR_JOINT_NAMES, JsonSchema, known_schema
+
+_SEPARATORS = (",", ":")
+_SIX_CSV = "%r,%r,%r,%r,%r,%r"
+_SIX = "[" + _SIX_CSV + "]"
+_STAMP = '{"sec":%d,"nsec":%d}'
+_XYZ = '{"x":%r,"y":%r,"z":%r}'
+_XYZW = '{"x":%r,"y":%r,"z":%r,"w":%r}'
+_JOINT_STATE_JSON = (
+    '{"timestamp":' + _STAMP + ',"name":' + json.dumps(list(UR_JOINT_NAMES), separators=_SEPARATORS)
+    + ',"actual_q_rad":' + _SIX + ',"target_q_rad":' + _SIX + ',"target_qd_rad_s":' + _SIX
+    + ',"monotonic_ns":%d}'
+)  # fmt: skip
+_TCP_POSE_JSON = (
+    '{"timestamp":' + _STAMP + ',"frame_id":' + json.dumps(BASE_FRAME) + ',"pose":{"position":'
+    + _XYZ + ',"orientation":' + _XYZW + '},"monotonic_ns":%d}'
+)  # fmt: skip
+_TF_JSON = (
+    '{"transforms":[{"timestamp":' + _STAMP + ',"parent_frame_id":' + json.dumps(BASE_FRAME)
+    + ',"child_frame_id":' + json.dumps(TOOL_FRAME) + ',"translation":' + _XYZ + ',"rotation":'
+    + _XYZW + '}],"monotonic_ns":%d}'
+)  # fmt: skip
+_COMMAND_JSON = '{"timestamp":' + _STAMP + ',"command":%s,"q_rad":[%s],"arrival_ns":%d,"source":%s'
+"""Precompiled JSON of the per-tick messages: ``%`` formatting writes floats with ``repr``
+exactly as :func:`json.dumps` does, and the keys in the order of the dicts
+:meth:`McapRecorder.record` would encode, so the bytes equal the generic path's (tested) at a
+fraction of the cost (the mock records three state messages and a command every 2 ms)."""
+
+
+def _finite_floats(name: str, values: Sequence[float]) -> tuple[float, ...]:
+    """``values`` as 6 finite Python floats (ValueError otherwise), without a Python loop."""
+    out = tuple(map(float, values))
+    if len(out) != 6:
+        raise ValueError(f"{name} must hold 6 values, got {len(out)}")
+    if not all(map(math.isfinite, out)):
+        raise ValueError(f"{name} must be finite, got {out!r}")
+    return out
+
+
+_MESSAGE_HEADER = struct.Struct("<BQHIQQ")
+"""An MCAP Message record up to its data: opcode, record length, channel id, sequence, log
+time, publish time (the layout of ``mcap.records.Message.write``)."""
+_MESSAGE_FIXED_BYTES = 22
+"""Bytes of a Message record's content before its data (channel 2, sequence 4, times 8 + 8)."""
+
+
+class _MessageAppender:
+    """Adds Message records to the open chunk of an ``mcap.writer.Writer`` exactly as its
+    ``add_message`` does (same bytes, message index and statistics), without building a
+    ``Message`` object and five small writes per message: the mock records four messages every
+    2 ms, and ``add_message`` was most of the recording's cost.
+
+    It reaches into the Writer's chunk builder and statistics (mcap 1.x); :meth:`supported`
+    checks they are there, else the recorder uses ``add_message``. Whole files written both
+    ways are compared byte for byte in ``tests/test_mcap_fast_encoding.py``.
+    """
+
+    def __init__(self, writer: Writer) -> None:
+        self._chunk: Any = getattr(writer, "_Writer__chunk_builder")  # noqa: B009
+        self._stats: Any = getattr(writer, "_Writer__statistics")  # noqa: B009
+        self._finalize: Callable[[], None] = getattr(writer, "_Writer__maybe_finalize_chunk")  # noqa: B009
+
+    @staticmethod
+    def supported(writer: Writer) -> bool:
+        """True when ``writer`` chunks and has the internals this appender maintains."""
+        chunk = getattr(writer, "_Writer__chunk_builder", None)
+        stats = getattr(writer, "_Writer__statistics", None)
+        if chunk is None or stats is None or not callable(
+            getattr(writer, "_Writer__maybe_finalize_chunk", None)
+        ):  # fmt: skip
+            return False
+        chunk_fields = ("message_indices", "num_messages", "message_start_time",
+                        "message_end_time", "record_writer")  # fmt: skip
+        stats_fields = ("message_count", "message_start_time", "message_end_time",
+                        "channel_message_counts")  # fmt: skip
+        return (
+            all(hasattr(chunk, f) for f in chunk_fields)
+            and all(hasattr(stats, f) for f in stats_fields)
+            and hasattr(chunk.record_writer, "_buffer")
+        )
+
+    def add(self, channel_id: int, sequence: int, log_time_ns: int, data: bytes) -> None:
+        """One message with log and publish time ``log_time_ns`` (ns)."""
+        stats, chunk = self._stats, self._chunk
+        if stats.message_count == 0:
+            stats.message_start_time = log_time_ns
+        elif log_time_ns < stats.message_start_time:
+            stats.message_start_time = log_time_ns
+        if log_time_ns > stats.message_end_time:
+            stats.message_end_time = log_time_ns
+        stats.channel_message_counts[channel_id] += 1
+        stats.message_count += 1
+        if chunk.num_messages == 0:
+            chunk.message_start_time = log_time_ns
+        elif log_time_ns < chunk.message_start_time:
+            chunk.message_start_time = log_time_ns
+        if log_time_ns > chunk.message_end_time:
+            chunk.message_end_time = log_time_ns
+        index = chunk.message_indices.get(channel_id)
+        if index is None:
+            index = chunk.message_indices[channel_id] = MessageIndex(channel_id, [])
+        buffer = chunk.record_writer._buffer
+        index.records.append((log_time_ns, buffer.tell()))
+        chunk.num_messages += 1
+        buffer.write(_MESSAGE_HEADER.pack(
+            Opcode.MESSAGE, _MESSAGE_FIXED_BYTES + len(data), channel_id, sequence, log_time_ns,
+            log_time_ns,
+        ))  # fmt: skip
+        buffer.write(data)
+        self._finalize()
 
 
 class _RecordingFile:
@@ -131,6 +243,9 @@ class McapRecorder:
         on_failure: called once with the :class:`RecordingWriteError` when a write fails
             (from the failing thread, possibly the background flush thread).
         capacity_bytes: pretend the file lives on a device of this size (tests of a full disk).
+        wall_offset_ns: UNIX-epoch ns minus monotonic ns (default: measured now).
+        fast_messages: add messages with :class:`_MessageAppender` (same bytes as the mcap
+            Writer's ``add_message``, which False uses; the tests compare the two).
     """
 
     def __init__(
@@ -143,6 +258,7 @@ class McapRecorder:
         on_failure: Callable[[RecordingWriteError], None] | None = None,
         capacity_bytes: int | None = None,
         wall_offset_ns: int | None = None,
+        fast_messages: bool = True,
     ) -> None:
         if not 0.0 < flush_interval_s <= 1.0:
             raise ValueError(f"flush_interval_s must be in (0, 1], got {flush_interval_s!r}")
@@ -173,6 +289,11 @@ class McapRecorder:
         try:
             self._writer = Writer(self._stream, compression=CompressionType.ZSTD)  # type: ignore[arg-type]
             self._writer.start(profile="", library="urtraj drivers.wire.mcap_writer")
+            self._appender = (
+                _MessageAppender(self._writer)
+                if fast_messages and _MessageAppender.supported(self._writer)
+                else None
+            )
             items = {str(k): str(v) for k, v in (metadata or {}).items()}
             self._writer.add_metadata(RECORDING_METADATA_NAME, items)
             self._writer.add_metadata(CLOCK_METADATA_NAME, {
@@ -239,20 +360,37 @@ class McapRecorder:
         """
         if not isinstance(command, str) or not command:
             raise ValueError(f"command must be a non-empty string, got {command!r}")
-        check_time_ns("arrival_ns", arrival_ns)
-        q = six_floats("q_rad", q_rad, finite=False)
-        clash = COMMAND_FIELDS.intersection(extra or {})
-        if clash:
-            raise ValueError(f"extra must not redefine {sorted(clash)}")
-        message: dict[str, Any] = {
-            "timestamp": self.stamp(arrival_ns),
-            "command": command,
-            "q_rad": [encode_joint_value(v) for v in q],
-            "arrival_ns": arrival_ns,
-            "source": source,
-        }
-        message.update(extra or {})
-        self.record(COMMANDS_TOPIC, "urtraj.CommandedJointPositions", arrival_ns, message)
+        if not isinstance(source, str):
+            raise ValueError(f"source must be a string, got {source!r}")
+        log_time_ns = self.wall_ns(arrival_ns)
+        q = tuple(map(float, q_rad))
+        if len(q) != 6:
+            raise ValueError(f"q_rad must hold 6 values, got {len(q)}")
+        if all(map(math.isfinite, q)):
+            joints = _SIX_CSV % q
+        else:
+            joints = ",".join(json.dumps(encode_joint_value(v)) for v in q)
+        sec, nsec = divmod(log_time_ns, 1_000_000_000)
+        names = json.dumps(command), json.dumps(source)
+        head = _COMMAND_JSON % (sec, nsec, names[0], joints, arrival_ns, names[1])
+        if extra:
+            clash = COMMAND_FIELDS.intersection(extra)
+            if clash:
+                raise ValueError(f"extra must not redefine {sorted(clash)}")
+            try:
+                fields = json.dumps(dict(extra), allow_nan=False, separators=_SEPARATORS)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"extra is not JSON-serializable: {exc}") from exc
+            head += "," + fields[1:-1] if len(fields) > 2 else ""
+        data = f'{head},"monotonic_ns":{arrival_ns}}}'.encode()
+        with self._lock:
+            self._enter()
+            try:
+                self._add_locked(
+                    COMMANDS_TOPIC, "urtraj.CommandedJointPositions", log_time_ns, data
+                )
+            finally:
+                self._leave()
 
     def record_state(
         self,
@@ -269,29 +407,25 @@ class McapRecorder:
         (``foxglove.PoseInFrame`` in frame ``base``) and ``/tf`` (``base`` -> ``tool0``), at
         ``monotonic_ns`` (ns).
         """
-        pose = six_floats("tcp_pose_rotvec", tcp_pose_rotvec, finite=True)
-        stamp = self.stamp(monotonic_ns)
-        joints = {
-            "timestamp": stamp,
-            "name": list(UR_JOINT_NAMES),
-            "actual_q_rad": list(six_floats("actual_q", actual_q, finite=True)),
-            "target_q_rad": list(six_floats("target_q", target_q, finite=True)),
-            "target_qd_rad_s": list(six_floats("target_qd", target_qd, finite=True)),
-        }
-        qx, qy, qz, qw = rotvec_to_quaternion_xyzw(pose[3:])
-        position = {"x": pose[0], "y": pose[1], "z": pose[2]}
-        orientation = {"x": qx, "y": qy, "z": qz, "w": qw}
-        pose_msg = {"position": position, "orientation": orientation}
-        tcp = {"timestamp": stamp, "frame_id": BASE_FRAME, "pose": pose_msg}
-        transform = {"timestamp": stamp, "parent_frame_id": BASE_FRAME}
-        transform.update(child_frame_id=TOOL_FRAME, translation=position, rotation=orientation)
+        pose = _finite_floats("tcp_pose_rotvec", tcp_pose_rotvec)
+        values = (
+            _finite_floats("actual_q", actual_q) + _finite_floats("target_q", target_q)
+            + _finite_floats("target_qd", target_qd)
+        )  # fmt: skip
+        log_time_ns = self.wall_ns(monotonic_ns)
+        sec, nsec = divmod(log_time_ns, 1_000_000_000)
+        position = pose[:3]
+        rotation = rotvec_to_quaternion_xyzw(pose[3:])
+        joints = _JOINT_STATE_JSON % (sec, nsec, *values, monotonic_ns)
+        frame = (sec, nsec, *position, *rotation, monotonic_ns)
+        tcp, tf = _TCP_POSE_JSON % frame, _TF_JSON % frame
         with self._lock:  # the three messages of one state stay adjacent in the file
             self._enter()
             try:
-                self.record(JOINT_STATES_TOPIC, "urtraj.JointState", monotonic_ns, joints)
-                self.record(TCP_POSE_TOPIC, "foxglove.PoseInFrame", monotonic_ns, tcp)
-                tf = {"transforms": [transform]}
-                self.record(TF_TOPIC, "foxglove.FrameTransforms", monotonic_ns, tf)
+                self._add_locked(JOINT_STATES_TOPIC, "urtraj.JointState", log_time_ns,
+                                 joints.encode())  # fmt: skip
+                self._add_locked(TCP_POSE_TOPIC, "foxglove.PoseInFrame", log_time_ns, tcp.encode())
+                self._add_locked(TF_TOPIC, "foxglove.FrameTransforms", log_time_ns, tf.encode())
             finally:
                 self._leave()
 
@@ -342,19 +476,7 @@ class McapRecorder:
         with self._lock:
             self._enter()
             try:
-                channel_id = self._channel_locked(topic, schema_name, schema)
-                sequence = self._sequences.get(channel_id, 0)
-                self._sequences[channel_id] = sequence + 1
-                try:
-                    self._writer.add_message(
-                        channel_id, log_time_ns, data, log_time_ns, sequence=sequence
-                    )
-                except OSError as exc:  # a full chunk was written out, and that failed
-                    raise self._fail_locked(exc) from exc
-                self._pending += 1
-                self._message_count += 1
-                if time.monotonic_ns() - self._last_flush_ns >= self._flush_interval_ns:
-                    self._flush_locked()
+                self._add_locked(topic, schema_name, log_time_ns, data, schema)
             finally:
                 self._leave()
 
@@ -421,6 +543,28 @@ class McapRecorder:
         self._busy -= 1
         if self._busy == 0 and self._close_requested:
             self._close_locked()
+
+    def _add_locked(
+        self, topic: str, schema_name: str, log_time_ns: int, data: bytes,
+        schema: JsonSchema | None = None,
+    ) -> None:  # fmt: skip
+        """Add one encoded message at wall-clock ``log_time_ns`` (ns); flush when due."""
+        channel_id = self._channel_locked(topic, schema_name, schema)
+        sequence = self._sequences.get(channel_id, 0)
+        self._sequences[channel_id] = sequence + 1
+        try:
+            if self._appender is not None:
+                self._appender.add(channel_id, sequence, log_time_ns, data)
+            else:
+                self._writer.add_message(
+                    channel_id, log_time_ns, data, log_time_ns, sequence=sequence
+                )
+        except OSError as exc:  # a full chunk was written out, and that failed
+            raise self._fail_locked(exc) from exc
+        self._pending += 1
+        self._message_count += 1
+        if time.monotonic_ns() - self._last_flush_ns >= self._flush_interval_ns:
+            self._flush_locked()
 
     def _channel_locked(self, topic: str, schema_name: str, schema: JsonSchema | None) -> int:
         known = self._channels.get(topic)
