@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import dataclasses
 import functools
 import logging
 import os
@@ -94,15 +95,49 @@ def build_parser() -> argparse.ArgumentParser:
         help="the dashboard's program directory: 'load X' finds X here (a .script, or a .urp "
         "with its PolyScope-generated .script beside it); without it nothing can be loaded",
     )  # fmt: skip
+    parser.add_argument(
+        "--software-version", default=None, metavar="X.Y.Z",
+        help="the controller software version the mock reports (version message, dashboard, "
+        "RTDE get_urcontrol_version) and whose client-interface layouts it sends on "
+        "30001/30002 (default: the --controller's, 3.15.8 or 5.15.0; same major version; CB3 "
+        "from 3.2). 3.2-3.4 send the 46-byte robot mode data that clients written for them "
+        "parse (python-urx 0.11.0); their real-time layout is not modelled: 30003 sends no "
+        "state",
+    )  # fmt: skip
     parser.add_argument("-v", "--verbose", action="store_true", help="log events to stderr")
     return parser
+
+
+def with_software_version(spec: ControllerGeneration, text: str | None) -> ControllerGeneration:
+    """``spec`` reporting software version ``text`` ("X.Y.Z" or "X.Y.Z.BUILD"; None: as is).
+
+    Raises MockError for another major version than the generation's, a CB3 before 3.2 (no
+    client-interface layout implemented) or a malformed version."""
+    if text is None:
+        return spec
+    parts = text.split(".")
+    if not 3 <= len(parts) <= 4 or not all(p.isdigit() and len(p) <= 9 for p in parts):
+        raise MockError(f"--software-version {text!r}: expected X.Y.Z or X.Y.Z.BUILD (digits)")
+    numbers = [int(p) for p in parts]
+    major, minor, bugfix = numbers[:3]
+    build = numbers[3] if len(numbers) == 4 else spec.version[3]
+    if major != spec.version[0]:
+        raise MockError(f"--software-version {text}: the {spec.name} controller runs "
+                        f"{spec.version[0]}.x software")  # fmt: skip
+    if (major == 3 and minor < 2) or minor > 255:
+        raise MockError(f"--software-version {text}: client-interface layouts are implemented "
+                        "from 3.2 on (CB3) and for 5.x")  # fmt: skip
+    version = (major, minor, bugfix, build)
+    return dataclasses.replace(
+        spec, version=version, polyscope_version=".".join(str(v) for v in version)
+    )
 
 
 async def _serve(
     args: argparse.Namespace, calibration: ArmCalibration | None = None,
     robot: RobotModel | None = None,
 ) -> int:  # fmt: skip
-    spec = CONTROLLERS[args.controller]
+    spec = with_software_version(CONTROLLERS[args.controller], args.software_version)
     robot = spec.default_robot if robot is None else robot
     metadata = {"controller": spec.name, "robot": robot.name, "host": args.host}
     if calibration is not None:
@@ -284,6 +319,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.programs is not None and not args.programs.is_dir():
             raise MockError(f"--programs {args.programs}: not a directory")
         robot, calibration = _arm(args)
+        with_software_version(CONTROLLERS[args.controller], args.software_version)
     except MockError as exc:
         print(f"urtraj mock: {exc}", file=sys.stderr)
         return EXIT_USAGE

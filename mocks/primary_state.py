@@ -27,6 +27,7 @@ import struct
 import zlib
 from collections.abc import Mapping
 
+from drivers.wire.errors import UnsupportedVersionError
 from drivers.wire.primary import (
     HEADER,
     PRIMARY_STATE_RATE_HZ,
@@ -137,7 +138,10 @@ class ScriptPortOutput:
         spec = controller.spec
         self.controller = controller
         self.layout = PrimaryLayout.for_version(spec.version)
-        self.realtime_layout: RealtimeLayout = layout_for_version(spec.version)
+        try:
+            self.realtime_layout: RealtimeLayout | None = layout_for_version(spec.version)
+        except UnsupportedVersionError:  # 3.2-3.4: a real-time layout the mock does not model
+            self.realtime_layout = None
         major, minor, bugfix, build = spec.version
         nominal = get_robot(controller.robot.name)
         self.kinematics = kinematics_info(nominal, calibration)
@@ -148,10 +152,11 @@ class ScriptPortOutput:
         self._period_ns = round(1e9 / PRIMARY_STATE_RATE_HZ)
         self._next_state_ns: int | None = None
         layout = self.realtime_layout
-        self._rt_flat = [0.0] * layout.doubles
-        self._rt_plan = [(where.start, where.stop, _RT_SOURCES[name])
-                         for name, where in layout.slices.items()
-                         if _RT_SOURCES.get(name) in controller.values]  # fmt: skip
+        self._rt_flat = [0.0] * (0 if layout is None else layout.doubles)
+        self._rt_plan = [] if layout is None else [
+            (where.start, where.stop, _RT_SOURCES[name]) for name, where in layout.slices.items()
+            if _RT_SOURCES.get(name) in controller.values
+        ]  # fmt: skip
 
     def state_due(self, now_ns: int) -> bool:
         """True once per 0.1 s of controller time ``now_ns`` (the first call is due)."""
@@ -172,7 +177,10 @@ class ScriptPortOutput:
         return HEADER.pack(HEADER.size + len(body), MessageType.ROBOT_STATE) + body
 
     def realtime_packet(self) -> bytes:
-        """The real-time packet of the current controller state."""
+        """The real-time packet of the current controller state (b"" on a version whose
+        real-time layout is not modelled: 3.2-3.4)."""
+        if self.realtime_layout is None:
+            return b""
         values, flat = self.controller.values, self._rt_flat
         for start, stop, name in self._rt_plan:
             if stop - start == 1:

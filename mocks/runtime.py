@@ -76,6 +76,10 @@ class MockRuntime:
         arm = nominal if calibration is None else calibration.apply(nominal)
         self.controller = Controller(spec, journal, arm)
         self.script_output = ScriptPortOutput(self.controller, calibration)
+        if self.script_output.realtime_layout is None:
+            version = ".".join(str(v) for v in spec.version[:2])
+            journal.event("not_modelled", f"the real-time interface layout of {version} is not "
+                          "modelled: 30003 accepts programs but sends no state")  # fmt: skip
         self.dashboard = Dashboard(self.controller, programs_dir, self._run_loaded_program)
         self.ownership = InputOwnership()
         self.rtde_connections: set[RtdeProtocol] = set()
@@ -244,7 +248,7 @@ class MockRuntime:
         state = realtime = b""
         for conn in list(self.script_connections):
             role = roles.get(conn.port)
-            if role == "realtime" and conn.accepts_state():
+            if role == "realtime" and out.realtime_layout is not None and conn.accepts_state():
                 realtime = realtime or out.realtime_packet()
                 conn.send_state(realtime)
             elif role in ("primary", "secondary") and state_due and conn.accepts_state():

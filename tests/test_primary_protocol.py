@@ -4,6 +4,7 @@ Also the calibration file of :mod:`planner.calibration`."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 
@@ -237,8 +238,8 @@ def test_longer_packages_of_later_versions_are_read_by_prefix() -> None:
 
 def test_only_versions_with_known_layouts_are_accepted() -> None:
     with pytest.raises(UnsupportedVersionError) as info:
-        PrimaryLayout(3, 2)
-    assert info.value.version == (3, 2)
+        PrimaryLayout(3, 1)
+    assert info.value.version == (3, 1)
     with pytest.raises(UnsupportedVersionError):
         PrimaryLayout(10, 0)
     with pytest.raises(UnsupportedVersionError):
@@ -357,3 +358,21 @@ def test_calibration_values_are_validated() -> None:
         ArmCalibration("ur5", delta_a_m=(math.inf,) * 6)
     with pytest.raises(ValueError, match="uint32"):
         ArmCalibration("ur5", checksums=(1 << 32,) * 6)
+
+
+def test_robot_mode_data_is_46_bytes_on_3_2_to_3_4_and_47_from_3_5() -> None:
+    """3.5 appended a reserved byte to the robot mode data; both sizes round-trip."""
+    rmd = _packages(np.random.default_rng(RNG_SEED), False)[0]
+    assert isinstance(rmd, RobotModeData)
+    for (major, minor), size in {
+        (3, 2): 46,
+        (3, 4): 46,
+        (3, 5): 47,
+        (3, 15): 47,
+        (5, 0): 47,
+    }.items():
+        layout = PrimaryLayout(major, minor)
+        packed = rmd.pack(layout)
+        assert len(packed) == size and int.from_bytes(packed[:4], "big") == size
+        back = RobotModeData.unpack(packed[5:], layout)
+        assert back == (rmd if size == 47 else dataclasses.replace(rmd, reserved=0))

@@ -45,7 +45,7 @@ The version message body: ``uint64 timestamp, int8 source (-2), int8 robot messa
 int8 project-name length, name, uint8 major, uint8 minor, int32 bugfix, int32 build, build date
 (rest of the message)``.
 
-Supported controller versions: 3.5 and later (CB3) and 5.x (e-Series): :class:`PrimaryLayout`.
+Supported controller versions: 3.2 and later (CB3) and 5.x (e-Series): :class:`PrimaryLayout`.
 Per UR's guide, later versions may append fields to a sub-package; :func:`decode_message`
 reads the fields it knows and ignores trailing bytes. Sub-package types it does not model (force
 mode data, additional info, safety data, ...) come back as :class:`RawSubPackage`.
@@ -116,8 +116,12 @@ class RobotMessageType(IntEnum):
 class PrimaryLayout:
     """The layout variant of a controller software version (major, minor).
 
+    3.2-3.4 differ from 3.5+ in one place the mock sends: their robot mode data ends with the
+    target speed fraction limit (46 bytes; 3.5 appended a reserved byte: 47). Clients written
+    for those versions (python-urx 0.11.0) recognise only the shorter package.
+
     Raises:
-        UnsupportedVersionError: a version before 3.5 (other robot mode data and cartesian
+        UnsupportedVersionError: a version before 3.2 (other robot mode data and cartesian
             info sizes) or after 5.x.
     """
 
@@ -125,10 +129,10 @@ class PrimaryLayout:
     minor: int
 
     def __post_init__(self) -> None:
-        if not ((self.major == 3 and self.minor >= 5) or self.major == 5):
+        if not ((self.major == 3 and self.minor >= 2) or self.major == 5):
             raise UnsupportedVersionError(
                 f"controller version {self.major}.{self.minor}: only the client-interface "
-                "layouts of 3.5-3.x (CB3) and 5.x (e-Series) are implemented",
+                "layouts of 3.2-3.x (CB3) and 5.x (e-Series) are implemented",
                 (self.major, self.minor),
             )
 
@@ -136,6 +140,11 @@ class PrimaryLayout:
     def for_version(cls, version: Sequence[int]) -> PrimaryLayout:
         """The layout of ``version`` = (major, minor, ...)."""
         return cls(int(version[0]), int(version[1]))
+
+    @property
+    def robot_mode_trailing_reserved(self) -> bool:
+        """3.5+ and 5.x end the robot mode data with a reserved byte (47 bytes; 3.2-3.4: 46)."""
+        return not (self.major == 3 and self.minor < 5)
 
     @property
     def masterboard_trailing_reserved(self) -> bool:
@@ -167,11 +176,12 @@ def _sub(state_type: int, body: bytes) -> bytes:
 
 
 _ROBOT_MODE = struct.Struct(">Q7?bBdddB")
+_ROBOT_MODE_3_2 = struct.Struct(">Q7?bBddd")  # 3.2-3.4: no trailing reserved byte
 
 
 @dataclass(frozen=True)
 class RobotModeData:
-    """Robot mode data (3.5+ / 5.x layout).
+    """Robot mode data (3.5+ / 5.x layout; 3.2-3.4 without the trailing ``reserved``).
 
     Attributes:
         timestamp_us: controller time stamp, microseconds.
@@ -196,17 +206,21 @@ class RobotModeData:
     reserved: int = 0
 
     def pack(self, layout: PrimaryLayout) -> bytes:
-        return _sub(self.TYPE, _ROBOT_MODE.pack(
+        values = (
             self.timestamp_us, self.is_real_robot_connected, self.is_real_robot_enabled,
             self.is_robot_power_on, self.is_emergency_stopped, self.is_protective_stopped,
             self.is_program_running, self.is_program_paused, self.robot_mode, self.control_mode,
             self.target_speed_fraction, self.speed_scaling, self.target_speed_fraction_limit,
-            self.reserved))  # fmt: skip
+        )  # fmt: skip
+        if layout.robot_mode_trailing_reserved:
+            return _sub(self.TYPE, _ROBOT_MODE.pack(*values, self.reserved))
+        return _sub(self.TYPE, _ROBOT_MODE_3_2.pack(*values))
 
     @classmethod
     def unpack(cls, body: bytes, layout: PrimaryLayout) -> RobotModeData:
-        _need(body, _ROBOT_MODE.size, "robot mode data")
-        return cls(*_ROBOT_MODE.unpack_from(body))
+        codec = _ROBOT_MODE if layout.robot_mode_trailing_reserved else _ROBOT_MODE_3_2
+        _need(body, codec.size, "robot mode data")
+        return cls(*codec.unpack_from(body))
 
 
 _JOINT = struct.Struct(">" + "dddffffB" * 6)
