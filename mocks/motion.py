@@ -207,7 +207,12 @@ class ServoTarget:
 
 
 class SpeedMove:
-    """``speedj``: ramp joint velocity (rad/s, (6,)) to ``qd_target`` with ``a`` rad/s^2."""
+    """``speedj``: ramp joint velocity (rad/s, (6,)) to ``qd_target`` with ``a`` rad/s^2.
+
+    ``a`` is the acceleration of the leading axis (the script manual's wording): the joint with
+    the largest velocity change accelerates at ``a``, the others proportionally, so every joint
+    reaches its target speed on the same tick and the joint-space direction is kept.
+    """
 
     finished = False
 
@@ -217,9 +222,61 @@ class SpeedMove:
         self.a = a_rad_s2 if math.isfinite(a_rad_s2) and a_rad_s2 > 0 else 1.4
 
     def step(self, dt_s: float, q_now: FloatArray) -> FloatArray:
-        dv = np.clip(self.qd_target - self.qd, -self.a * dt_s, self.a * dt_s)
+        dv = self.qd_target - self.qd
+        lead = float(np.max(np.abs(dv)))
+        if lead > self.a * dt_s:
+            dv = dv * (self.a * dt_s / lead)
         self.qd = self.qd + dv
         return q_now + self.qd * dt_s
+
+
+PoseOfJoints = Callable[[FloatArray], FloatArray]
+"""``pose(q (6,)) -> [x, y, z, rx, ry, rz]`` (m, rad): the active TCP's pose at joints ``q``."""
+
+
+class ToolSpeedMove:
+    """``speedl``: ramp the TCP twist ``[vx, vy, vz, wx, wy, wz]`` (m/s, rad/s, base frame)
+    to ``xd_target``, then hold it, integrated at the control period.
+
+    Each tick the twist moves toward the target by at most ``a * dt`` (m/s, the norm of the
+    translational change) and ``a_rot * dt`` (rad/s, the rotational change; URScript's
+    ``aRot`` defaults to ``a``); the TCP pose advances by the twist over ``dt`` (position plus
+    ``v dt``; orientation turned by ``exp(w dt)`` about base axes) and ``ik`` gives the joints
+    nearest the current ones. Like ``speedj`` it runs until replaced (``speedStop``, another
+    command); the joint targets pass the controller's safety check as every motion's do, so a
+    twist the arm cannot follow (a singularity, a joint limit) ends in a protective stop.
+    """
+
+    finished = False
+
+    def __init__(
+        self, xd_now: FloatArray, xd_target: FloatArray, a_m_s2: float, pose_of: PoseOfJoints,
+        ik: IkSolver, a_rot_rad_s2: float | None = None,
+    ) -> None:  # fmt: skip
+        self.xd = np.array(xd_now, dtype=float)
+        self.xd_target = np.array(xd_target, dtype=float)
+        self.set_acceleration(a_m_s2, a_rot_rad_s2)
+        self._pose_of = pose_of
+        self._ik = ik
+
+    def set_acceleration(self, a_m_s2: float, a_rot_rad_s2: float | None = None) -> None:
+        """Tool acceleration ``a`` (m/s^2) and ``aRot`` (rad/s^2, default ``a``); a value that
+        is not finite and positive gives URScript's default 1.2."""
+        self.a = a_m_s2 if math.isfinite(a_m_s2) and a_m_s2 > 0 else 1.2
+        a_rot = self.a if a_rot_rad_s2 is None else a_rot_rad_s2
+        self.a_rot = a_rot if math.isfinite(a_rot) and a_rot > 0 else self.a
+
+    def step(self, dt_s: float, q_now: FloatArray) -> FloatArray:
+        change = self.xd_target - self.xd
+        for part, limit in ((slice(0, 3), self.a * dt_s), (slice(3, 6), self.a_rot * dt_s)):
+            norm = float(np.linalg.norm(change[part]))
+            if norm > limit:
+                change[part] *= limit / norm
+        self.xd = self.xd + change
+        pose = self._pose_of(q_now)
+        position = pose[:3] + self.xd[:3] * dt_s
+        rotation = rotvec_to_matrix(self.xd[3:] * dt_s) @ rotvec_to_matrix(pose[3:])
+        return self._ik(np.concatenate([position, matrix_to_rotvec(rotation)]), q_now)
 
 
 class Stop:

@@ -19,7 +19,8 @@ waypoint's ``v`` rad/s and ``a`` rad/s^2) or ``movel`` (:class:`mocks.motion.Lin
 ``v`` m/s and ``a`` m/s^2; ``movep`` is run as ``movel``). The blend radius ``r`` (m) is
 recorded with each waypoint but does not shape the motion; a real controller starts the next
 segment up to ``r`` before the waypoint, so the mock's path takes longer and passes the
-waypoints exactly.
+waypoints exactly. A path with a blend radius > 0 leaves one WARNING ``not_modelled`` event
+saying so (``mocks.urcontrol``), so the approximation is never a silent success.
 """
 
 from __future__ import annotations

@@ -11,7 +11,8 @@ that arrived before tick k is seen by exactly that cycle. A tick waits at most
 :data:`INTERPRETER_WAIT_FRACTION` of a control period; a cycle that runs longer is applied at
 the next tick and the program loses a tick (the robot holds its target meanwhile).
 
-``movej`` follows :class:`mocks.motion.JointMove` (blend radius ``r`` ignored; a given ``t``
+``movej`` follows :class:`mocks.motion.JointMove` (blend radius ``r`` not rounded, with a
+WARNING ``not_modelled`` event; a given ``t``
 replaces ``a``/``v`` by a triangular profile of that duration); a pose target is turned into
 joints by the builtin with :meth:`inverse_kin` (the planner's IK, nearest the actual joints).
 ``movel`` is a :class:`mocks.motion.LinearMove` from the target TCP pose, ``movec`` a
@@ -95,6 +96,7 @@ class ScriptProgram:
         self._move: Motion | None = None  # the program's last move and how to restart it
         self._rebuild: Callable[[], Motion] | None = None
         self._steps = 0  # interpreter steps of the current cycle (interpreter thread only)
+        self._blends_reported: set[str] = set()
         self._thread = threading.Thread(target=self._run, name=f"urscript-{name}", daemon=True)
 
     # ---------------------------------------------------------------- event loop side
@@ -252,9 +254,20 @@ class ScriptProgram:
             return
         self._tick(("servoj", np.array(q, dtype=float)))
 
+    def _blend_not_rounded(self, function: str, r: float) -> None:
+        """A blend radius > 0: WARNING ``not_modelled`` (once per function and program), as the
+        mock stops at the waypoint where the controller would round the corner."""
+        if r > 0 and function not in self._blends_reported:
+            self._blends_reported.add(function)
+            self.journal.event("not_modelled", f"{self.name}: {function} blend radius r={r:g} m "
+                               "is not rounded: the arm stops at each waypoint (the controller "
+                               "would blend within r; later blends of this function are not "
+                               "reported)")  # fmt: skip
+
     def movej(self, q: list[float], a: float, v: float, t: float, r: float) -> None:
         self.journal.command("movej", tuple(q), time.monotonic_ns(), {"a": a, "v": v},
                              source="urscript")  # fmt: skip
+        self._blend_not_rounded("movej", r)
         goal = np.array(q, dtype=float)
         if t > 0:  # UR: a given time overrides a and v; a triangular profile lasting t s
             distance = float(np.max(np.abs(goal - self.c.target_q)))
@@ -265,11 +278,13 @@ class ScriptProgram:
     def movel(self, pose: list[float], a: float, v: float, t: float, r: float) -> None:
         extra = {"a": a, "v": v, "t": t, "r": r}
         self.journal.command("movel", tuple(pose), time.monotonic_ns(), extra, source="urscript")
+        self._blend_not_rounded("movel", r)
         self._start_move(lambda: self._linear(pose, v, a, t))
 
     def movep(self, pose: list[float], a: float, v: float, r: float) -> None:
         extra = {"a": a, "v": v, "r": r}
         self.journal.command("movep", tuple(pose), time.monotonic_ns(), extra, source="urscript")
+        self._blend_not_rounded("movep", r)
         self._start_move(lambda: self._linear(pose, v, a, 0.0))
 
     def movec(
@@ -279,6 +294,7 @@ class ScriptProgram:
         extra = {"a": a, "v": v, "r": r, "mode": mode, "via": list(pose_via)}
         self.journal.command("movec", tuple(pose_to), time.monotonic_ns(), extra,
                              source="urscript")  # fmt: skip
+        self._blend_not_rounded("movec", r)
         c = self.c
         via, goal = np.array(pose_via, dtype=float), np.array(pose_to, dtype=float)
         self._start_move(lambda: CircularMove(tcp_pose_rotvec(c.robot, c.target_q), via, goal,

@@ -35,7 +35,7 @@ import numpy as np
 from planner.errors import PlannerError
 
 from .controller import Controller
-from .motion import JointMove, LinearMove, SpeedMove, Stop
+from .motion import JointMove, LinearMove, SpeedMove, Stop, ToolSpeedMove
 from .move_path import MovePathError, PathMove, PathWaypoint, parse_move_path
 from .urrtde_commands import COMMANDS, CommandRefused, ScriptServices, refusal_reason
 
@@ -55,6 +55,7 @@ PARAMETER_NAMES = {1: _MOVE, 2: _MOVE, 3: _MOVE, 4: _MOVE, 9: _SPEED, 10: _SPEED
                    12: ("speed", "acceleration", "blend"), 24: _SERVO}  # fmt: skip
 """Names under which input_double_register_6.. of each setpoint command are recorded."""
 SERVO_J, SERVO_L, SPEED_J, FORCE_MODE, MOVE_PATH, STOP_SCRIPT = 11, 24, 9, 6, 45, 255
+SPEED_L = 10
 REALTIME_SERVICES = frozenset({26, 27, 38, 58})
 """Real-time getters answered every tick (getStepTime, ...History, ...Torques, ...Flange)."""
 ASYNC_RUNNING = 32768
@@ -217,6 +218,16 @@ class UrRtdeControlScript:
                 c.motion.qd_target = qd
             else:
                 c.motion = SpeedMove(c.target_qd, qd, c.input_double(self.off + 6))
+        elif cmd == SPEED_L:  # speedl(xd, a, t): the TCP twist, ramped with a, held
+            xd = self._q()
+            if not np.all(np.isfinite(xd)):
+                return
+            a = c.input_double(self.off + 6)
+            if isinstance(c.motion, ToolSpeedMove):
+                c.motion.xd_target = xd
+                c.motion.set_acceleration(a)
+            else:
+                c.motion = ToolSpeedMove(c.target_tcp_speed, xd, a, c.tcp_pose_at, c.ik)
         elif cmd == FORCE_MODE:
             self.services.force_mode_tick()
         elif cmd in REALTIME_SERVICES:
@@ -263,6 +274,12 @@ class UrRtdeControlScript:
                 "acceleration": w.acceleration, "blend": w.blend_m, "path_index": i,
                 "path_length": len(self.path),
             })  # fmt: skip
+        blended = [i for i, w in enumerate(self.path[:-1]) if w.blend_m > 0]
+        if blended:  # no silent success: say the corners are not rounded
+            radii = ", ".join(f"{r:g}" for r in sorted({self.path[i].blend_m for i in blended}))
+            self.sink.event("not_modelled", f"movePath: blend radii {radii} m "
+                            f"at {len(blended)} of {len(self.path)} waypoints are not rounded: "
+                            "the arm stops at every waypoint (mocks.move_path)")  # fmt: skip
         motion = PathMove(self.path, c.target_q, c.speed_fraction, c.tcp_pose_at, c.ik,
                           on_segment=self._path_progress)  # fmt: skip
         self._start(motion, is_async)

@@ -34,7 +34,8 @@ one of the previous call, on the controller as in the mock.
   7     forceModeStop()                             emulated: ends force mode, stopl(10)
   8     zeroFtSensor()                              emulated: the TCP force is always zero
   9     speedJ(qd, a, t)                            emulated: joint speed ramp
- 10     speedL(xd, a, t)                            refused (runtime error)
+ 10     speedL(xd, a, t)                            emulated: TCP twist ramp (a m/s^2 and
+                                                    rad/s^2), integrated per tick, IK
  11     servoJ(q, v, a, t, lookahead, gain)         emulated (Controller.servo, safety check)
  12     servoC(pose, v, a, blend)                   refused
  15     speedStop(a)                                emulated: stopj(a)
@@ -150,7 +151,7 @@ COMMANDS: dict[int, CommandSpec] = {
     3: _c("moveL", "moveL"), 4: _c("moveL_FK", "moveL_FK"),
     6: _c("forceMode", "forceMode", ACCEPTED), 7: _c("forceModeStop", "forceModeStop"),
     8: _c("zeroFtSensor", "zeroFtSensor"), 9: _c("speedJ", "speedJ"),
-    10: _c("speedL", "speedL", REFUSED), 11: _c("servoJ", "servoJ"),
+    10: _c("speedL", "speedL"), 11: _c("servoJ", "servoJ"),
     12: _c("servoC", "servoC", REFUSED), 15: _c("speedStop", "speedStop"),
     16: _c("servoStop", "servoStop"), 17: _c("setPayload", "setPayload"),
     18: _c("teachMode", "teachMode", REFUSED), 19: _c("endTeachMode", "endTeachMode"),
@@ -197,7 +198,7 @@ COMMANDS: dict[int, CommandSpec] = {
 """Every command id of ur_rtde 1.6.5's control script (the table of the module docstring)."""
 
 REFUSAL_REASONS = {
-    10: "tool-space speed control is not modelled", 12: "servoc is not modelled",
+    12: "servoc is not modelled",
     18: "teach mode needs a person moving the arm", 25: "no contact model",
     41: "jogging is not modelled", 51: "no contact model",
     52: "freedrive needs a person moving the arm", 56: "no force/torque sensor model",

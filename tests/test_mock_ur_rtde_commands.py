@@ -135,6 +135,11 @@ def test_movej_path_with_blends_moves_through_every_waypoint(tmp_path: Path) -> 
     states = joint_states(record)
     for w in WAYPOINTS:  # the arm passes through each waypoint (blends are approximated)
         assert np.abs(states - w).max(axis=1).min() < 1e-12
+    logged = [m.message for m in read_messages(record, ["/events"]).messages]
+    warnings = [(m["level"], m["message"]) for m in logged
+                if m["name"] == "not_modelled" and "movePath" in m["message"]]  # fmt: skip
+    assert warnings == [(3, "movePath: blend radii 0.02 m at 2 of 3 waypoints are not rounded: "
+                            "the arm stops at every waypoint (mocks.move_path)")]  # fmt: skip
 
 
 def test_movel_path_and_async_path_progress(tmp_path: Path) -> None:
