@@ -39,6 +39,7 @@ from planner.robot import RobotModel
 from planner.so3 import matrix_to_rotvec, pose_rotvec_to_matrix
 
 from .errors import ProgramRuntimeError
+from .fast_kinematics import flange_and_elbow, track_ik
 from .motion import ServoTarget, Stop
 from .output_defaults import GRAVITY_M_S2, idle_outputs, zero_of
 from .safety import MotionSafety
@@ -95,21 +96,24 @@ def arm_pose(
     """Flange (or TCP) transform (4, 4), UR pose ``[x, y, z, rx, ry, rz]`` (m, rad) (6,), and
     the RTDE ``elbow_position`` (origin of DH frame 2, on the elbow joint's axis; base, m) (3,).
 
-    The planner's forward kinematics, one frame chain for all three, times ``tcp_in_flange``
+    The planner's forward kinematics (its DH chain in floats, :mod:`mocks.fast_kinematics`),
+    one frame chain for all three, times ``tcp_in_flange``
     (4, 4) when given (the TCP set by ``setTcp``); the rotation vector from pinocchio's
     ``log3`` (~1 us) except near pi, where the planner's convention for the ambiguous sign is
     used, so poses equal :func:`planner.kinematics.tcp_pose_rotvec`.
     """
-    chain = frame_chain(robot, q)
-    transform = chain[6]
+    transform, elbow = flange_and_elbow(robot, np.asarray(q, dtype=float).tolist())
     if tcp_in_flange is not None:
         transform = transform @ tcp_in_flange
     rot = transform[:3, :3]
     if np.trace(rot) > NEAR_PI_TRACE:
         rotvec = np.asarray(pin.log3(rot))
-    else:
-        rotvec = matrix_to_rotvec(rot)
-    return transform, np.concatenate([transform[:3, 3], rotvec]), chain[2, :3, 3].copy()
+    else:  # the sign of a rotation by ~pi flips with the last ulp: the planner's own chain
+        chain = frame_chain(robot, q)
+        transform = chain[6] if tcp_in_flange is None else chain[6] @ tcp_in_flange
+        elbow = chain[2, :3, 3].copy()
+        rotvec = matrix_to_rotvec(transform[:3, :3])
+    return transform, np.concatenate([transform[:3, 3], rotvec]), elbow
 
 
 def flange_pose(
@@ -432,6 +436,13 @@ class Controller:
         flange = pose_rotvec_to_matrix(pose_rotvec) @ np.linalg.inv(self._tcp_in_flange)
         flange_pose_rotvec = np.concatenate([flange[:3, 3], matrix_to_rotvec(flange[:3, :3])])
         return np.asarray(ik_nearest(self.robot, flange_pose_rotvec, q_ref), dtype=float)
+
+    def ik_track(self, pose_rotvec: FloatArray, q_ref: FloatArray) -> FloatArray:
+        """:meth:`ik` for a pose one control tick away from ``q_ref``'s (speedl): Newton steps
+        from ``q_ref`` (:func:`mocks.fast_kinematics.track_ik`), else :meth:`ik`."""
+        q = track_ik(self.robot, self._tcp_in_flange, pose_rotvec, q_ref,
+                     self.robot.joint_min, self.robot.joint_max)  # fmt: skip
+        return self.ik(pose_rotvec, q_ref) if q is None else q
 
     def set_tcp(self, tcp_in_flange: FloatArray) -> None:
         """``set_tcp(pose)``: the TCP (6,) (m, rad, flange frame) of every later pose."""

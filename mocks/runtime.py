@@ -303,39 +303,61 @@ class MockRuntime:
     async def run_ticks(self) -> None:
         """Tick the controller on its schedule until :attr:`stop_event` is set.
 
-        Every iteration gives the event loop a turn, also when ticks run late, so the servers,
-        signals and the stop request are served whatever the controller is doing.
+        Each tick is a timer callback of the event loop at its absolute monotonic deadline
+        (``loop.call_at``: no task, future or coroutine step per tick). A callback runs one
+        tick and schedules the next, so the event loop gets a turn between any two ticks, also
+        when they run late: the servers, signals and the stop request are served whatever the
+        controller is doing. An exception in a tick ends this coroutine with it.
         """
         c = self.controller
+        loop = asyncio.get_running_loop()
         period_ns = round(c.dt_s * 1e9)
         deadline = time.monotonic_ns() + period_ns
-        yielded = True
-        while not self.stop_event.is_set():
-            now = time.monotonic_ns()
-            if now < deadline:
-                await asyncio.sleep((deadline - now) / 1e9)
-                yielded = True
-                continue
-            if not yielded:  # behind schedule: still give the servers and signals a turn
-                await asyncio.sleep(0)
-                if self.stop_event.is_set():
-                    break
-            yielded = False
-            if now - deadline > MAX_CATCH_UP_TICKS * period_ns:
-                missed = (now - deadline) // period_ns
-                self.journal.event("tick_overrun", f"skipped {missed} control ticks")
-                deadline += missed * period_ns
-            c.tick(deadline)
-            self.journal.state(deadline, c.values["actual_q"], c.values["target_q"],  # type: ignore[arg-type]
-                               c.values["target_qd"], c.values["actual_TCP_pose"])  # type: ignore[arg-type]  # fmt: skip
-            for conn in list(self.rtde_connections):
-                try:
-                    conn.send_outputs_if_due()
-                except RtdeProtocolError as exc:  # a package that cannot be sent: drop the client
-                    self.journal.event("protocol_violation", f"{conn.label}: {exc}")
-                    conn.drop()
-            self._send_script_port_state(c.tick_count * period_ns)
-            deadline += period_ns
+        failed: asyncio.Future[None] = loop.create_future()
+        timer: asyncio.TimerHandle | None = None
+
+        def on_timer() -> None:
+            nonlocal deadline, timer
+            if self.stop_event.is_set() or failed.done():
+                return
+            try:
+                now = time.monotonic_ns()
+                if now >= deadline:
+                    if now - deadline > MAX_CATCH_UP_TICKS * period_ns:
+                        missed = (now - deadline) // period_ns
+                        self.journal.event("tick_overrun", f"skipped {missed} control ticks")
+                        deadline += missed * period_ns
+                    self._tick_once(deadline, period_ns)
+                    deadline += period_ns
+                timer = loop.call_at(deadline / 1e9, on_timer)  # loop.time() is monotonic s
+            except Exception as exc:  # noqa: BLE001 (re-raised by run_ticks below)
+                failed.set_exception(exc)
+
+        timer = loop.call_at(deadline / 1e9, on_timer)
+        stopped: asyncio.Future[object] = asyncio.ensure_future(self.stop_event.wait())
+        try:
+            await asyncio.wait((failed, stopped), return_when=asyncio.FIRST_COMPLETED)
+            if failed.done():
+                failed.result()
+        finally:
+            if timer is not None:
+                timer.cancel()
+            stopped.cancel()
+
+    def _tick_once(self, deadline_ns: int, period_ns: int) -> None:
+        """One control tick at monotonic ``deadline_ns``: controller, journal, outputs."""
+        c = self.controller
+        c.tick(deadline_ns)
+        v = c.values
+        self.journal.state(deadline_ns, v["actual_q"], v["target_q"], v["target_qd"],  # type: ignore[arg-type]
+                           v["actual_TCP_pose"])  # type: ignore[arg-type]  # fmt: skip
+        for conn in list(self.rtde_connections):
+            try:
+                conn.send_outputs_if_due()
+            except RtdeProtocolError as exc:  # a package that cannot be sent: drop the client
+                self.journal.event("protocol_violation", f"{conn.label}: {exc}")
+                conn.drop()
+        self._send_script_port_state(c.tick_count * period_ns)
 
     async def close(self) -> None:
         """Stop the program, close every server and client socket."""

@@ -227,7 +227,7 @@ class UrRtdeControlScript:
                 c.motion.xd_target = xd
                 c.motion.set_acceleration(a)
             else:
-                c.motion = ToolSpeedMove(c.target_tcp_speed, xd, a, c.tcp_pose_at, c.ik)
+                c.motion = ToolSpeedMove(c.target_tcp_speed, xd, a, c.tcp_pose_at, c.ik_track)
         elif cmd == FORCE_MODE:
             self.services.force_mode_tick()
         elif cmd in REALTIME_SERVICES:

@@ -149,3 +149,35 @@ def test_message_appender_writes_the_files_add_message_writes(tmp_path: Path) ->
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == 3000 * 4 + 1
     assert len(summary.chunk_indexes) > 1
+
+
+def test_state_text_reused_from_the_previous_tick_is_exact(tmp_path: Path) -> None:
+    """The mock's actual_q is the previous tick's target_q; the reused text must still be
+    the repr of each tick's own floats, also across -0.0 / 0.0 (equal, different text)."""
+    targets = [
+        (0.1, -1.5, 1.5, -1.5, -1.5, 0.2), (0.1, -1.5, 1.5, -1.5, -1.5, 0.2),
+        (0.0, -1.5, 1.5, -1.5, -1.5, 0.2), (-0.0, -1.5, 1.5, -1.5, -1.5, 0.2),
+        (-0.0, -1.5, 1.5, -1.5, -1.5, 0.2), (5e-324, 1 / 3, 2 / 3, -1.0, 1e-300, 7.0),
+    ]  # fmt: skip
+    actuals = [targets[0], *targets[:-1]]
+    actuals[3] = (0.0, -1.5, 1.5, -1.5, -1.5, 0.2)  # == targets[3] but +0.0
+    pose = (0.4, -0.1, 0.3, 0.0, 3.0, 0.1)
+    fast, slow = tmp_path / "fast.mcap", tmp_path / "slow.mcap"
+    for path, record in ((fast, True), (slow, False)):
+        with McapRecorder(path, wall_offset_ns=OFFSET_NS) as rec:
+            for k, (actual, target) in enumerate(zip(actuals, targets, strict=True)):
+                t_ns = 3_000_000_000 + 2_000_000 * k
+                if record:
+                    rec.record_state(t_ns, actual_q=actual, target_q=target,
+                                     target_qd=[0.0] * 6, tcp_pose_rotvec=pose)  # fmt: skip
+                else:
+                    stamp = rec.stamp(t_ns)
+                    rec.record(JOINT_STATES_TOPIC, "urtraj.JointState", t_ns, {
+                        "timestamp": stamp, "name": list(UR_JOINT_NAMES),
+                        "actual_q_rad": list(actual), "target_q_rad": list(target),
+                        "target_qd_rad_s": [0.0] * 6,
+                    })  # fmt: skip
+    got = [d for topic, d, _ in _data(fast) if topic == JOINT_STATES_TOPIC]
+    want = [d for _, d, _ in _data(slow)]
+    assert len(got) == len(targets) and got == want
+    assert b'"actual_q_rad":[0.0,' in got[3] and b'"target_q_rad":[-0.0,' in got[3]

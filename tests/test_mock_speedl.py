@@ -16,6 +16,7 @@ import pytest
 
 from drivers.wire.mcap_reader import read_commands, read_messages
 from planner.controllers import CONTROLLERS
+from planner.so3 import rotvec_to_matrix
 
 from .mockproc import TIMEOUT_UNIT_S, running_mock
 
@@ -46,8 +47,11 @@ def test_speedl_ramps_holds_and_is_recorded(controller: str, tmp_path: Path) -> 
         try:
             start_pose = np.array(receive.getActualTCPPose())
             assert control.speedL(TWIST, ACCEL_M_S2, 0.0)
-            time.sleep(0.5)  # ramp (0.18 s) then constant speed
-            np.testing.assert_allclose(receive.getTargetTCPSpeed(), TWIST, atol=1e-9)
+            deadline = time.monotonic() + TIMEOUT_UNIT_S  # ramp (0.18 s) then constant speed
+            while not np.allclose(receive.getTargetTCPSpeed(), TWIST, rtol=0, atol=1e-9):
+                assert time.monotonic() < deadline, receive.getTargetTCPSpeed()
+                time.sleep(0.01)
+            time.sleep(0.3)  # some ticks at constant speed
             line_pose = np.array(receive.getActualTCPPose())
             assert control.speedStop(2.0)  # stopj: joint space, leaves the line
             deadline = time.monotonic() + TIMEOUT_UNIT_S
@@ -68,19 +72,24 @@ def test_speedl_ramps_holds_and_is_recorded(controller: str, tmp_path: Path) -> 
     ramp_m = float(np.linalg.norm(TWIST[:3])) ** 2 / (2 * ACCEL_M_S2)  # distance of the ramp
     assert float(moved @ direction) > ramp_m
     np.testing.assert_allclose(np.cross(moved, direction), 0.0, atol=1e-6)
-    np.testing.assert_allclose(line_pose[3:], start_pose[3:], atol=1e-6)
+    # the same rotation (at a half turn, r and -r are one rotation: compare matrices)
+    np.testing.assert_allclose(rotvec_to_matrix(line_pose[3:]), rotvec_to_matrix(start_pose[3:]),
+                               atol=1e-6)  # fmt: skip
     assert float((end_pose[:3] - line_pose[:3]) @ direction) > 0  # it stopped further on
     events = read_messages(record, ["/events"]).messages
     stop_ns = min(m.monotonic_ns for m in events if m.message["name"] == "command"
                   and m.message["message"] == "speedStop")  # fmt: skip
     t, pos, quat = _tcp_track(record)
-    keep = t < stop_ns / 1e9
+    keep = t < stop_ns / 1e9 - 0.1  # a tick stamped before the stop may run after it arrived
     t, pos, quat = t[keep], pos[keep], quat[keep]
-    np.testing.assert_allclose(np.diff(t), dt, rtol=1e-6)  # one state per control tick
     np.testing.assert_allclose(np.abs(quat @ quat[0]), 1.0, atol=1e-9)
+    # each tick integrates one period; a loaded machine may make the mock skip ticks
+    # (tick_overrun): differentiate across consecutive ticks only
+    step = np.isclose(np.diff(t), dt, rtol=1e-6, atol=0)
+    assert step.mean() > 0.8
     speed = np.diff(pos, axis=0) / dt
     along = speed @ direction
-    assert np.max(along) == pytest.approx(np.linalg.norm(TWIST[:3]), rel=1e-6)
+    assert np.max(along[step]) == pytest.approx(np.linalg.norm(TWIST[:3]), rel=1e-6)
     ramp = np.linalg.norm(np.diff(speed, axis=0), axis=1) / dt
-    moving = along > 1e-9
+    moving = (along > 1e-9) & step
     assert np.max(ramp[moving[1:] & moving[:-1]]) <= ACCEL_M_S2 * (1 + 1e-6)

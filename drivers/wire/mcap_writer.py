@@ -84,19 +84,18 @@ _SIX = "[" + _SIX_CSV + "]"
 _STAMP = '{"sec":%d,"nsec":%d}'
 _XYZ = '{"x":%r,"y":%r,"z":%r}'
 _XYZW = '{"x":%r,"y":%r,"z":%r,"w":%r}'
-_JOINT_STATE_JSON = (
-    '{"timestamp":' + _STAMP + ',"name":' + json.dumps(list(UR_JOINT_NAMES), separators=_SEPARATORS)
-    + ',"actual_q_rad":' + _SIX + ',"target_q_rad":' + _SIX + ',"target_qd_rad_s":' + _SIX
-    + ',"monotonic_ns":%d}'
-)  # fmt: skip
 _TCP_POSE_JSON = (
     '{"timestamp":' + _STAMP + ',"frame_id":' + json.dumps(BASE_FRAME) + ',"pose":{"position":'
-    + _XYZ + ',"orientation":' + _XYZW + '},"monotonic_ns":%d}'
+    + '%s,"orientation":%s},"monotonic_ns":%d}'
 )  # fmt: skip
 _TF_JSON = (
     '{"transforms":[{"timestamp":' + _STAMP + ',"parent_frame_id":' + json.dumps(BASE_FRAME)
-    + ',"child_frame_id":' + json.dumps(TOOL_FRAME) + ',"translation":' + _XYZ + ',"rotation":'
-    + _XYZW + '}],"monotonic_ns":%d}'
+    + ',"child_frame_id":' + json.dumps(TOOL_FRAME) + ',"translation":%s,"rotation":%s}],'
+    + '"monotonic_ns":%d}'
+)  # fmt: skip
+_JOINT_STATE_JSON = (
+    '{"timestamp":' + _STAMP + ',"name":' + json.dumps(list(UR_JOINT_NAMES), separators=_SEPARATORS)
+    + ',"actual_q_rad":[%s],"target_q_rad":[%s],"target_qd_rad_s":' + _SIX + ',"monotonic_ns":%d}'
 )  # fmt: skip
 _COMMAND_JSON = '{"timestamp":' + _STAMP + ',"command":%s,"q_rad":[%s],"arrival_ns":%d,"source":%s'
 """Precompiled JSON of the per-tick messages: ``%`` formatting writes floats with ``repr``
@@ -281,6 +280,7 @@ class McapRecorder:
         self._sequences: dict[int, int] = {}
         self._pending = 0
         self._message_count = 0
+        self._last_q_text: tuple[tuple[float, ...], str] = ((), "")
         self._last_flush_ns = time.monotonic_ns()
         self._on_failure = on_failure
         self._failure: RecordingWriteError | None = None
@@ -408,16 +408,26 @@ class McapRecorder:
         ``monotonic_ns`` (ns).
         """
         pose = _finite_floats("tcp_pose_rotvec", tcp_pose_rotvec)
-        values = (
-            _finite_floats("actual_q", actual_q) + _finite_floats("target_q", target_q)
-            + _finite_floats("target_qd", target_qd)
-        )  # fmt: skip
+        q_actual = _finite_floats("actual_q", actual_q)
+        q_target = _finite_floats("target_q", target_q)
+        qd_target = _finite_floats("target_qd", target_qd)
         log_time_ns = self.wall_ns(monotonic_ns)
         sec, nsec = divmod(log_time_ns, 1_000_000_000)
-        position = pose[:3]
-        rotation = rotvec_to_quaternion_xyzw(pose[3:])
-        joints = _JOINT_STATE_JSON % (sec, nsec, *values, monotonic_ns)
-        frame = (sec, nsec, *position, *rotation, monotonic_ns)
+        # the mock's actual_q is the previous tick's target_q: reuse its text (no zero, whose
+        # sign == cannot see, so the reused text is always the repr of these very floats)
+        last_q, last_text = self._last_q_text
+        actual_text = (
+            last_text if q_actual == last_q and 0.0 not in q_actual else _SIX_CSV % q_actual
+        )
+        target_text = (
+            actual_text if q_target == q_actual and 0.0 not in q_target else _SIX_CSV % q_target
+        )
+        self._last_q_text = (q_target, target_text)
+        joints = _JOINT_STATE_JSON % (sec, nsec, actual_text, target_text, *qd_target,
+                                            monotonic_ns)  # fmt: skip
+        position = _XYZ % pose[:3]
+        orientation = _XYZW % rotvec_to_quaternion_xyzw(pose[3:])
+        frame = (sec, nsec, position, orientation, monotonic_ns)
         tcp, tf = _TCP_POSE_JSON % frame, _TF_JSON % frame
         with self._lock:  # the three messages of one state stay adjacent in the file
             self._enter()

@@ -15,7 +15,7 @@ holds UR's published name/type list and the tests set it up against the mock fie
 from __future__ import annotations
 
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -184,8 +184,12 @@ class Recipe:
         if len(self.names) != len(self.types) or not self.names:
             raise ValueError("a recipe needs one type per name and at least one name")
         counts = tuple(t.count for t in self.types)
-        object.__setattr__(self, "_struct", struct.Struct(">" + self.struct_format))
+        packer = struct.Struct(">" + self.struct_format)
+        object.__setattr__(self, "_struct", packer)
         object.__setattr__(self, "_layout", tuple(zip(self.names, counts, strict=False)))
+        pack, unpack = _compile_codec(packer, self.names, counts)
+        object.__setattr__(self, "_pack", pack)
+        object.__setattr__(self, "_unpack", unpack)
 
     @property
     def struct_format(self) -> str:
@@ -207,26 +211,40 @@ class Recipe:
 
         Raises ``KeyError`` for a missing name and ``struct.error`` for a wrong value.
         """
-        flat: list[Any] = []
-        for name, count in self.__dict__["_layout"]:
-            if count == 1:
-                flat.append(values[name])
-            else:
-                flat.extend(values[name])
-        return self._packer.pack(*flat)
+        packed: bytes = self.__dict__["_pack"](values)
+        return packed
 
     def unpack_values(self, payload: bytes) -> dict[str, object]:
         """Decode packed values into ``{name: value}`` (vectors as tuples).
 
         Raises ``struct.error`` when ``payload`` is not exactly :attr:`size_bytes` long.
         """
-        flat = self._packer.unpack(payload)
-        out: dict[str, object] = {}
-        pos = 0
-        for name, count in self.__dict__["_layout"]:
-            out[name] = flat[pos] if count == 1 else flat[pos : pos + count]
-            pos += count
-        return out
+        values: dict[str, object] = self.__dict__["_unpack"](payload)
+        return values
+
+
+def _compile_codec(
+    packer: struct.Struct, names: tuple[str, ...], counts: tuple[int, ...]
+) -> tuple[Callable[[Mapping[str, Any]], bytes], Callable[[bytes], dict[str, object]]]:
+    """A recipe's packer and unpacker, compiled once: one generated function each that reads
+    every name straight into ``packer.pack(...)`` (vectors star-expanded) and builds the
+    decoded dict in one expression. Same results and exceptions as a loop over the names
+    (``KeyError``, ``TypeError``, ``struct.error``), without its per-package Python loop: the
+    mock packs one output package per client every 2 ms. The names enter the generated code as
+    indexes into a tuple, never as source text."""
+    args = ", ".join(f"values[_n[{i}]]" if c == 1 else f"*values[_n[{i}]]"
+                     for i, c in enumerate(counts))  # fmt: skip
+    items, pos = [], 0
+    for i, c in enumerate(counts):
+        items.append(f"_n[{i}]: f[{pos}]" if c == 1 else f"_n[{i}]: f[{pos}:{pos + c}]")
+        pos += c
+    source = (
+        f"def pack(values):\n    return _pack({args})\n"
+        f"def unpack(payload):\n    f = _unpack(payload)\n    return {{{', '.join(items)}}}\n"
+    )
+    namespace: dict[str, Any] = {"_pack": packer.pack, "_unpack": packer.unpack, "_n": names}
+    exec(compile(source, "<rtde recipe codec>", "exec"), namespace)  # noqa: S102
+    return namespace["pack"], namespace["unpack"]
 
 
 def resolve_types(names: Sequence[str], table: Mapping[str, RtdeType]) -> list[str]:

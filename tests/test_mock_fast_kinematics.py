@@ -1,0 +1,70 @@
+"""The mock's float DH chain equals the planner's ``frame_chain`` (the reference) on every
+model, nominal, calibrated-like (theta offsets) and with a TCP, at random joints."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from mocks.controller import arm_pose
+from mocks.fast_kinematics import flange_and_elbow
+from planner.kinematics import frame_chain, tcp_pose_rotvec
+from planner.robot import ROBOTS
+
+RNG_SEED = 1216
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_float_chain_equals_frame_chain(name: str) -> None:
+    rng = np.random.default_rng(RNG_SEED)
+    nominal = ROBOTS[name]
+    variants = [
+        nominal,
+        dataclasses.replace(nominal, theta_offset_rad=tuple(rng.normal(0, 1e-3, 6).tolist())),
+        dataclasses.replace(nominal, tcp_in_flange_m_rad=(0.01, -0.02, 0.15, 0.1, -0.2, 0.3)),
+    ]
+    for robot in variants:
+        for q in rng.uniform(-2 * np.pi, 2 * np.pi, size=(50, 6)):
+            flange, elbow = flange_and_elbow(robot, q.tolist())
+            chain = frame_chain(robot, q)
+            np.testing.assert_allclose(flange, chain[6], rtol=0, atol=1e-15)
+            np.testing.assert_allclose(elbow, chain[2, :3, 3], rtol=0, atol=1e-15)
+            np.testing.assert_allclose(arm_pose(robot, q)[1], tcp_pose_rotvec(robot, q),
+                                       rtol=0, atol=1e-12)  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_poses_near_a_half_turn_keep_the_planners_sign(name: str) -> None:
+    """A rotation by pi has two rotation vectors; the one reported is the planner's, exactly
+    (the home pose of the mock is such a pose: the tool points down)."""
+    from mocks.controller import HOME_Q_RAD
+
+    robot = ROBOTS[name]
+    rng = np.random.default_rng(RNG_SEED)
+    for q in [np.array(HOME_Q_RAD), *(np.array(HOME_Q_RAD) + rng.normal(0, 1e-9, (20, 6)))]:
+        np.testing.assert_array_equal(arm_pose(robot, q)[1], tcp_pose_rotvec(robot, q))
+
+
+def test_tracking_ik_follows_the_nearest_branch_and_falls_back() -> None:
+    """Per-tick speedl poses: Newton from the current joints gives ik_nearest's solution; a
+    pose far away (another branch's region) falls back to ik_nearest itself."""
+    from mocks.controller import Controller
+    from mocks.motion import ToolSpeedMove
+    from mocks.recording import MockJournal, NullRecorder
+    from planner.controllers import CONTROLLERS
+
+    spec = CONTROLLERS["e-series"]
+    c = Controller(spec, MockJournal(NullRecorder()), spec.default_robot)
+    c.set_tcp(np.array([0.01, 0.02, 0.1, 0.1, 0.0, 0.2]))
+    move = ToolSpeedMove(np.zeros(6), np.array([0.04, -0.02, 0.01, 0.1, 0.0, 0.05]), 0.5,
+                         c.tcp_pose_at, c.ik_track)  # fmt: skip
+    q = c.target_q
+    for _ in range(150):
+        q_next = move.step(0.002, q)
+        pose = c.tcp_pose_at(q_next)
+        np.testing.assert_allclose(q_next, c.ik(pose, q), rtol=0, atol=1e-9)
+        q = q_next
+    far = c.tcp_pose_at(q + np.array([1.5, -0.8, 1.0, 0.5, 1.2, -2.0]))
+    np.testing.assert_allclose(c.ik_track(far, q), c.ik(far, q), rtol=0, atol=1e-12)
