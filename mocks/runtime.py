@@ -303,46 +303,30 @@ class MockRuntime:
     async def run_ticks(self) -> None:
         """Tick the controller on its schedule until :attr:`stop_event` is set.
 
-        Each tick is a timer callback of the event loop at its absolute monotonic deadline
-        (``loop.call_at``: no task, future or coroutine step per tick). A callback runs one
-        tick and schedules the next, so the event loop gets a turn between any two ticks, also
-        when they run late: the servers, signals and the stop request are served whatever the
-        controller is doing. An exception in a tick ends this coroutine with it.
+        Every iteration gives the event loop a turn, also when ticks run late, so the servers,
+        signals and the stop request are served whatever the controller is doing.
         """
         c = self.controller
-        loop = asyncio.get_running_loop()
         period_ns = round(c.dt_s * 1e9)
         deadline = time.monotonic_ns() + period_ns
-        failed: asyncio.Future[None] = loop.create_future()
-        timer: asyncio.TimerHandle | None = None
-
-        def on_timer() -> None:
-            nonlocal deadline, timer
-            if self.stop_event.is_set() or failed.done():
-                return
-            try:
-                now = time.monotonic_ns()
-                if now >= deadline:
-                    if now - deadline > MAX_CATCH_UP_TICKS * period_ns:
-                        missed = (now - deadline) // period_ns
-                        self.journal.event("tick_overrun", f"skipped {missed} control ticks")
-                        deadline += missed * period_ns
-                    self._tick_once(deadline, period_ns)
-                    deadline += period_ns
-                timer = loop.call_at(deadline / 1e9, on_timer)  # loop.time() is monotonic s
-            except Exception as exc:  # noqa: BLE001 (re-raised by run_ticks below)
-                failed.set_exception(exc)
-
-        timer = loop.call_at(deadline / 1e9, on_timer)
-        stopped: asyncio.Future[object] = asyncio.ensure_future(self.stop_event.wait())
-        try:
-            await asyncio.wait((failed, stopped), return_when=asyncio.FIRST_COMPLETED)
-            if failed.done():
-                failed.result()
-        finally:
-            if timer is not None:
-                timer.cancel()
-            stopped.cancel()
+        yielded = True
+        while not self.stop_event.is_set():
+            now = time.monotonic_ns()
+            if now < deadline:
+                await asyncio.sleep((deadline - now) / 1e9)
+                yielded = True
+                continue
+            if not yielded:  # behind schedule: still give the servers and signals a turn
+                await asyncio.sleep(0)
+                if self.stop_event.is_set():
+                    break
+            yielded = False
+            if now - deadline > MAX_CATCH_UP_TICKS * period_ns:
+                missed = (now - deadline) // period_ns
+                self.journal.event("tick_overrun", f"skipped {missed} control ticks")
+                deadline += missed * period_ns
+            self._tick_once(deadline, period_ns)
+            deadline += period_ns
 
     def _tick_once(self, deadline_ns: int, period_ns: int) -> None:
         """One control tick at monotonic ``deadline_ns``: controller, journal, outputs."""
