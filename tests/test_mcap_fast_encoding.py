@@ -129,9 +129,21 @@ def test_fast_paths_still_refuse_bad_values(tmp_path: Path) -> None:
         assert rec.message_count == 0
 
 
-def test_message_appender_writes_the_files_add_message_writes(tmp_path: Path) -> None:
-    """Whole files, written with the appender and with mcap's ``Writer.add_message``, are
-    byte-identical (chunks, message indexes, statistics, summary), across several chunks."""
+def _indexed(path: Path) -> tuple[list[tuple[int, int, int, bytes]], object]:
+    """Messages read through the summary's chunk and message indexes, and the statistics."""
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        messages = [(c.id, m.sequence, m.log_time, m.data)
+                    for _, c, m in reader.iter_messages(log_time_order=True)]  # fmt: skip
+    assert summary is not None and summary.statistics is not None
+    return messages, summary.statistics
+
+
+def test_message_appender_writes_what_add_message_writes(tmp_path: Path) -> None:
+    """Files written with the appender and with mcap's ``Writer.add_message`` hold the same
+    messages, found through the same message indexes, with the same statistics, across
+    several chunks (the bytes can differ only where the background flush timer cut a chunk)."""
     files = {True: tmp_path / "fast.mcap", False: tmp_path / "slow.mcap"}
     for fast, path in files.items():
         with McapRecorder(path, wall_offset_ns=OFFSET_NS, flush_interval_s=1.0,
@@ -143,12 +155,22 @@ def test_message_appender_writes_the_files_add_message_writes(tmp_path: Path) ->
                 rec.record_state(t_ns, actual_q=q, target_q=q, target_qd=q, tcp_pose_rotvec=q)
                 rec.record_command("servoJ", q, t_ns, source="rtde", extra={"t": 0.002})
             rec.record_event(1_000_000_000, "connect", "earliest message")
-    assert files[True].read_bytes() == files[False].read_bytes()
+    (fast_messages, fast_stats), (slow_messages, slow_stats) = map(_indexed, files.values())
+    assert len(fast_messages) == 3000 * 4 + 1
+    assert fast_messages == slow_messages
+    fields = (
+        "message_count",
+        "schema_count",
+        "channel_count",
+        "message_start_time",
+        "message_end_time",
+        "channel_message_counts",
+    )  # not chunk_count: timer-dependent
+    assert [getattr(fast_stats, f) for f in fields] == [getattr(slow_stats, f) for f in fields]
+    assert _data(files[True]) == _data(files[False])  # in file order too
     with files[True].open("rb") as f:
         summary = make_reader(f).get_summary()
-    assert summary is not None and summary.statistics is not None
-    assert summary.statistics.message_count == 3000 * 4 + 1
-    assert len(summary.chunk_indexes) > 1
+    assert summary is not None and len(summary.chunk_indexes) > 1
 
 
 def test_state_text_reused_from_the_previous_tick_is_exact(tmp_path: Path) -> None:
