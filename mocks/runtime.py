@@ -76,6 +76,10 @@ class MockRuntime:
         arm = nominal if calibration is None else calibration.apply(nominal)
         self.controller = Controller(spec, journal, arm)
         self.script_output = ScriptPortOutput(self.controller, calibration)
+        if self.script_output.realtime_layout is None:
+            version = ".".join(str(v) for v in spec.version[:2])
+            journal.event("not_modelled", f"the real-time interface layout of {version} is not "
+                          "modelled: 30003 accepts programs but sends no state")  # fmt: skip
         self.dashboard = Dashboard(self.controller, programs_dir, self._run_loaded_program)
         self.ownership = InputOwnership()
         self.rtde_connections: set[RtdeProtocol] = set()
@@ -244,7 +248,7 @@ class MockRuntime:
         state = realtime = b""
         for conn in list(self.script_connections):
             role = roles.get(conn.port)
-            if role == "realtime" and conn.accepts_state():
+            if role == "realtime" and out.realtime_layout is not None and conn.accepts_state():
                 realtime = realtime or out.realtime_packet()
                 conn.send_state(realtime)
             elif role in ("primary", "secondary") and state_due and conn.accepts_state():
@@ -321,17 +325,23 @@ class MockRuntime:
                 missed = (now - deadline) // period_ns
                 self.journal.event("tick_overrun", f"skipped {missed} control ticks")
                 deadline += missed * period_ns
-            c.tick(deadline)
-            self.journal.state(deadline, c.values["actual_q"], c.values["target_q"],  # type: ignore[arg-type]
-                               c.values["target_qd"], c.values["actual_TCP_pose"])  # type: ignore[arg-type]  # fmt: skip
-            for conn in list(self.rtde_connections):
-                try:
-                    conn.send_outputs_if_due()
-                except RtdeProtocolError as exc:  # a package that cannot be sent: drop the client
-                    self.journal.event("protocol_violation", f"{conn.label}: {exc}")
-                    conn.drop()
-            self._send_script_port_state(c.tick_count * period_ns)
+            self._tick_once(deadline, period_ns)
             deadline += period_ns
+
+    def _tick_once(self, deadline_ns: int, period_ns: int) -> None:
+        """One control tick at monotonic ``deadline_ns``: controller, journal, outputs."""
+        c = self.controller
+        c.tick(deadline_ns)
+        v = c.values
+        self.journal.state(deadline_ns, v["actual_q"], v["target_q"], v["target_qd"],  # type: ignore[arg-type]
+                           v["actual_TCP_pose"])  # type: ignore[arg-type]  # fmt: skip
+        for conn in list(self.rtde_connections):
+            try:
+                conn.send_outputs_if_due()
+            except RtdeProtocolError as exc:  # a package that cannot be sent: drop the client
+                self.journal.event("protocol_violation", f"{conn.label}: {exc}")
+                conn.drop()
+        self._send_script_port_state(c.tick_count * period_ns)
 
     async def close(self) -> None:
         """Stop the program, close every server and client socket."""
