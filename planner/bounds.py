@@ -10,11 +10,12 @@ Why these numbers:
 * ``MAX_SCENARIO_BYTES``: a scenario at ``MAX_KEY_POSES`` poses is ~5 kB; 1 MiB leaves room
   for comments and is parsed in well under a second. The file is read only up to this size
   (``/dev/zero`` is refused after 1 MiB, not after filling the memory).
-* ``MAX_KEY_POSES``: the exact optimizer's gradient is one batch of ``n - 1`` paths, each with
-  dense (samples x control points) basis matrices, so memory grows as ``n**3`` and time
-  faster still. Measured with ``urtraj plan`` (a shared 2-core machine): 20 key poses 33 s
-  and 99 MB, 50 key poses 192 s and 189 MB, 100 key poses unfinished after 23 min at 543 MB;
-  2000 key poses asked for a 7.47 GiB array before this bound.
+* ``MAX_KEY_POSES``: the exact optimizer's gradient is a fixed number of path evaluations
+  (:data:`planner.optimize.COLOR_SPACING` + 1) whatever the number of key poses, so time grows
+  about linearly; the interpolation system and the per-sample rows keep memory at
+  O(n**2) floats (500 key poses: ~100 MB). Before issue 13 the bound was 50 (dense gradients:
+  50 key poses took 192 s, 100 did not finish in 23 min); ``benchmarks/plan_scaling.py``
+  measures 200 key poses.
 * ``MAX_DURATION_S``: the optimizer's search stops at this duration (its stand-in for "no
   feasible duration"); a trajectory that needs longer is refused with the duration it needs.
 * ``MAX_SAMPLES``: samples of the output trajectory (duration x control rate + 1). The
@@ -39,7 +40,7 @@ from .errors import ResourceLimitExceeded
 
 MAX_SCENARIO_BYTES = 1 << 20
 """Largest scenario file, bytes (1 MiB)."""
-MAX_KEY_POSES = 50
+MAX_KEY_POSES = 500
 """Most key poses in a scenario."""
 MAX_DURATION_S = 1e4
 """Longest trajectory the optimizer searches and the planner plans, seconds."""

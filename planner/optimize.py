@@ -1,11 +1,19 @@
 """Time optimization of the interval durations (paper eqs. 26-27), two ways.
 
 ``exact``: for fixed interval *ratios* the path is fixed and the least feasible duration is
-closed form (:meth:`UnitRatios.min_duration`), so only the n-2 free ratios are searched. The
-minimax "least T over ratios" is solved in epigraph form with SLSQP: minimise ``t`` subject
-to ``t >= ratio_c(x) ** (1/k_c)`` for every constraint and axis (``k`` the power of 1/T), with
-``x`` the log-ratios relative to the first interval and forward-difference gradients evaluated
-as one batched call. Several deterministic starts; the best is kept.
+closed form (:meth:`UnitRatios.min_duration`). The search works on the log-durations
+``y = log h`` (s) of the n-1 intervals: minimise ``T = sum h`` subject to every *row* being
+within its limit, a row being one constraint and axis at one search sample (or one cubic
+span's closed-form velocity peak, :mod:`planner.spans`) with its ratio ``d`` expressed as the
+factor by which the whole motion would have to slow down for it (power 1/k; ranges as they
+are). Each row is a smooth function of the few intervals around it, so the search is a
+sequential linear program in a trust region: linearise the rows near the binding level
+(``log d + grad . dy <= 0``), solve one sparse LP for ``dy`` (HiGHS, :mod:`planner.lp`),
+measure the true least duration of the new ratios, accept or shrink. The gradients are
+forward differences in :data:`COLOR_SPACING` + 1 batched path evaluations whatever the number
+of intervals: intervals that far apart are perturbed together (graph colouring of the banded
+Jacobian). An accepted point is rescaled to its least feasible duration, so every iterate is
+a feasible path. Every start given is searched; the best is kept.
 
 ``ga``: the paper's genetic algorithm over the interval durations in seconds, fitness = sum of
 intervals + penalty when infeasible; a whole generation is evaluated in one batched call.
@@ -18,13 +26,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 
 from .bounds import MAX_DURATION_S
 from .feasibility import POWERS, UnitRatios, unit_ratios
 from .ik import Branch
 from .limits import Limits
+from .lp import solve_lp
 from .path import PathProblem
+from .spans import SpanRatios, span_intervals, span_unit_ratios
 
 FloatArray = NDArray[np.float64]
 
@@ -75,6 +84,18 @@ class Evaluator:
         samples = self.problem.sample(ratios, per_span or self.per_span, branches, self.q_reference)
         return unit_ratios(self.problem, samples, self.limits, self.mode)
 
+    def spans(self, ratios: FloatArray, branches: Sequence[Branch]) -> SpanRatios:
+        """Per-knot-span unit ratios (:mod:`planner.spans`) of ratio vectors (batch, n-1)
+        x branches (branch-major batch), on the same samples as :meth:`__call__`."""
+        ratios = np.atleast_2d(ratios)
+        self.evaluations += ratios.shape[0] * len(branches)
+        samples = self.problem.sample(ratios, self.per_span, branches, self.q_reference)
+        return span_unit_ratios(self.problem, samples, self.per_span, self.limits, self.mode)
+
+    def span_interval(self, ratios: FloatArray) -> NDArray[np.int_]:
+        """Key-pose interval (spans,) of every knot span for ratios (n-1,)."""
+        return span_intervals(self.problem, ratios)
+
 
 def ratios_from_log(x: FloatArray) -> FloatArray:
     """Interval ratios (batch, n-1) summing to 1 from log-ratios (batch, n-2) to interval 0."""
@@ -111,17 +132,66 @@ class OptimizationResult:
     history_s: tuple[float, ...] = field(default=())
 
 
-def _constraint_values(ur: UnitRatios) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Per (constraint, axis) columns: duration bounds (k > 0) or range ratios - 1 (k = 0)."""
-    cols, kinds = [], []
-    for name, v in ur.values.items():
-        k = POWERS[name]
-        val = v ** (1.0 / k) if k else v - 1.0
-        cols.append(np.where(np.isfinite(val), val, _BIG_S))
-        kinds.append(np.full(v.shape[1], k > 0))
-    out = np.concatenate(cols, axis=1)
-    out = np.where(ur.valid[:, None], out, _BIG_S)
-    return out, np.concatenate(kinds)
+#: Intervals perturbed together in one finite-difference direction are this many apart: a
+#: span's ratios are attributed to the intervals within half of it (the influence of an
+#: interval on a span decays ~0.27 per span for the cubic, so the neglected share is < 1e-3).
+COLOR_SPACING = 11
+#: Forward-difference step of the log-durations.
+FD_STEP = 1e-6
+#: Rows (span, constraint, axis) below this fraction of the binding level stay out of a step.
+ROW_FLOOR = 0.6
+#: First trust radius of the log-durations, and the smallest before the search stops.
+INITIAL_TRUST = 0.2
+MIN_TRUST = 1e-6
+#: A step predicting less than this relative gain of T ends the search (far below 1 ms).
+GAIN_TOLERANCE = 1e-8
+#: Accepted steps gaining less than this fraction of T, ``STALLS`` in a row, end the search.
+STALL_GAIN = 1e-6
+STALLS = 3
+
+
+@dataclass
+class _Point:
+    """A path of one branch at interval durations ``exp(y)`` with its per-span rows."""
+
+    y: FloatArray  # (n-1,) log-durations, log s
+    duration_s: float  # least feasible duration of the ratios (inf when none)
+    log_d: FloatArray  # (R,) log of each row's duration factor at T = sum(exp(y))
+    grad: FloatArray  # (colors, R) forward differences of log_d per colour direction
+    row_span: NDArray[np.int_]  # (R,) knot span of each row
+    row_scale: FloatArray  # (R,) 1 for rows that scale with 1/T, 0 for ranges
+
+
+def _rows(
+    evaluate: Evaluator, branch: Branch, y: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArray[np.int_], FloatArray]:
+    """Row values of log-durations ``y`` (batch, n-1): ``(log d (batch, R), least feasible
+    duration (batch,) s, span of each row (R,), 1 for rows that scale with 1/T else 0 (R,))``.
+
+    A row is one constraint and axis on one knot span; ``d`` is the factor by which the whole
+    motion would have to be slowed for that row alone (ratio at the durations ``exp(y)`` to the
+    power 1/k), or the ratio itself for a range (k = 0): feasible means ``d <= 1`` everywhere.
+    """
+    h = np.exp(y)
+    total = h.sum(axis=1)
+    sr = evaluate.spans(h / total[:, None], [branch])
+    cols, spans, scales = [], [], []
+    need = np.where(sr.valid, 0.0, np.inf)
+    with np.errstate(all="ignore"):
+        for name, v, span in sr.rows:
+            k = POWERS[name]
+            v = np.nan_to_num(v, nan=np.inf)
+            if k:
+                unit = v ** (1.0 / k)  # (batch, R, axes): duration the row needs, s
+                need = np.maximum(need, unit.max(axis=(1, 2)))
+                d = unit / total[:, None, None]
+            else:
+                need = np.where(v.max(axis=(1, 2)) > 1.0, np.inf, need)
+                d = v
+            cols.append(np.log(d).reshape(d.shape[0], -1))
+            spans.append(np.repeat(span, v.shape[2]))
+            scales.append(np.full(v.shape[1] * v.shape[2], 1.0 if k else 0.0))
+    return np.concatenate(cols, axis=1), need, np.concatenate(spans), np.concatenate(scales)
 
 
 def optimize_exact(
@@ -131,79 +201,109 @@ def optimize_exact(
     max_iterations: int = 100,
     on_iteration: IterationCallback | None = None,
 ) -> OptimizationResult:
-    """Least-duration ratios for one branch by SLSQP from each start (see module docstring).
+    """Least-duration ratios for one branch by sequential linear programming from each of
+    ``starts`` (k, n-1) (see the module docstring); the best is kept.
 
-    ``on_iteration`` is called after every SLSQP iteration with the best duration so far (s).
+    ``max_iterations`` bounds the iterations of each start; ``on_iteration`` is called after
+    every iteration with the best duration so far (s).
     """
-    best_x: FloatArray | None = None
-    best_t = np.inf
-    history = []
-    n_free = starts.shape[1] - 1
-    step = 1e-6
-    for start in starts:
-        x0 = np.clip(np.log(start[1:] / start[0]), -LOG_RATIO_BOUND, LOG_RATIO_BOUND)
-        cache: dict[tuple[float, ...], tuple[FloatArray, FloatArray, NDArray[np.bool_]]] = {}
-        seen: list[tuple[float, FloatArray]] = []
-
-        def ev(
-            x: FloatArray,
-            cache: dict = cache,  # type: ignore[type-arg]
-            seen: list = seen,  # type: ignore[type-arg]
-        ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-            key = tuple(np.round(x, 15))
-            if key not in cache:
-                pts = np.vstack([x, x + step * np.eye(n_free)])
-                vals, kinds = _constraint_values(evaluate(ratios_from_log(pts), [branch]))
-                cache.clear()
-                cache[key] = (vals[0], (vals[1:] - vals[0]) / step, kinds)
-                # every evaluated point is a candidate: keep the best true duration seen
-                ok = not np.any(vals[0][~kinds] > 0.0)
-                seen.append((float(np.max(vals[0][kinds])) if ok else np.inf, x.copy()))
-            return cache[key]
-
-        def cons(z: FloatArray) -> FloatArray:
-            h, _, kinds = ev(z[:-1])
-            return np.where(kinds, z[-1] - h, -h)
-
-        def cons_jac(z: FloatArray) -> FloatArray:
-            _, g, kinds = ev(z[:-1])
-            jac = np.zeros((g.shape[1], z.size))
-            jac[:, :-1] = -g.T
-            jac[:, -1] = kinds.astype(float)
-            return jac
-
-        h0, _, kinds0 = ev(x0)
-        if np.any(~kinds0 & (h0 > 0)) or not np.all(h0 < _BIG_S):
+    t0 = evaluate(starts, [branch]).min_duration()
+    best = OptimizationResult(starts[0], np.inf, branch, evaluate.evaluations, ())
+    history: list[float] = []
+    for start, t_start in zip(starts, t0, strict=True):
+        if not np.isfinite(t_start) or t_start >= _BIG_S:
             continue
-        z0 = np.concatenate([x0, [np.max(h0[kinds0])]])
-
-        def iteration(
-            _z: FloatArray,
-            seen: list = seen,  # type: ignore[type-arg]
-            before: float = best_t,
-        ) -> None:
-            if on_iteration is not None:
-                on_iteration(min(before, min(t for t, _ in seen)))
-
-        minimize(
-            lambda z: z[-1],
-            z0,
-            jac=lambda z: np.eye(z.size)[-1],
-            method="SLSQP",
-            constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
-            bounds=[(-LOG_RATIO_BOUND, LOG_RATIO_BOUND)] * n_free + [(0.0, None)],
-            options={"maxiter": max_iterations, "ftol": SLSQP_FTOL_S},
-            callback=iteration,
-        )
-        t, x = min(seen, key=lambda item: item[0])
-        history.append(t)
-        if t < best_t:
-            best_x, best_t = x, t
-    if best_x is None:
-        return OptimizationResult(starts[0], np.inf, branch, evaluate.evaluations, tuple(history))
+        ratios, t, hist = _slp(evaluate, branch, start, float(t_start), max_iterations,
+                               best.duration_s, on_iteration)  # fmt: skip
+        history += hist
+        if t < best.duration_s:
+            best = OptimizationResult(ratios, t, branch, 0, ())
     return OptimizationResult(
-        ratios_from_log(best_x)[0], best_t, branch, evaluate.evaluations, tuple(history)
+        best.ratios, best.duration_s, branch, evaluate.evaluations, tuple(history)
     )
+
+
+def _slp(
+    evaluate: Evaluator,
+    branch: Branch,
+    start: FloatArray,
+    t_start: float,
+    max_iterations: int,
+    best_before: float,
+    on_iteration: IterationCallback | None,
+) -> tuple[FloatArray, float, list[float]]:
+    """One SLP run from ratios ``start`` (n-1,) of least duration ``t_start`` (s):
+    ``(ratios, least duration s, history s)``."""
+    n_int = start.size
+    spacing = min(COLOR_SPACING, n_int)
+    colour = np.arange(n_int) % spacing
+    directions = (colour[None, :] == np.arange(spacing)[:, None]).astype(float) * FD_STEP
+    offsets = None if spacing == n_int else np.arange(-(spacing // 2), spacing // 2 + 1)
+    span_interval = evaluate.span_interval(start)
+
+    def point(y: FloatArray) -> _Point:
+        log_d, need, span, scales = _rows(evaluate, branch, np.vstack([y, y + directions]))
+        with np.errstate(invalid="ignore"):
+            grad = np.nan_to_num((log_d[1:] - log_d[0]) / FD_STEP, posinf=0.0, neginf=0.0)
+        return _Point(y, float(need[0]), log_d[0], grad, span, scales)
+
+    cur = point(np.log(start * t_start))
+    row_interval = span_interval[cur.row_span]
+    trust, stalls = INITIAL_TRUST, 0
+    history: list[float] = []
+    for _ in range(max_iterations):
+        h = np.exp(cur.y)
+        shift = np.log(cur.duration_s / h.sum())  # to the least feasible durations
+        log_d = cur.log_d - shift * cur.row_scale
+        sel = np.flatnonzero(log_d >= np.log(ROW_FLOOR))
+        jac = _jacobian(cur.grad[:, sel], row_interval[sel], colour, offsets, n_int)
+        h_tight = h * cur.duration_s / h.sum()
+        dy = solve_lp(h_tight, jac, -log_d[sel], np.full(n_int, -trust), np.full(n_int, trust))
+        if dy is None:
+            break
+        predicted = -float(h_tight @ dy)
+        if predicted <= GAIN_TOLERANCE * cur.duration_s:
+            break
+        trial = point(cur.y + shift + dy)
+        gain = cur.duration_s - trial.duration_s
+        if gain > 0.0:
+            cur = trial
+            if gain > 0.5 * predicted and np.max(np.abs(dy)) > 0.9 * trust:
+                trust *= 2.0
+            elif gain < 0.25 * predicted:
+                trust *= 0.5
+            stalls = stalls + 1 if gain < STALL_GAIN * cur.duration_s else 0
+        else:
+            trust *= 0.25
+        history.append(cur.duration_s)
+        if on_iteration is not None:
+            on_iteration(min(best_before, cur.duration_s))
+        if trust < MIN_TRUST or stalls >= STALLS:
+            break
+    h = np.exp(cur.y)
+    return h / h.sum(), cur.duration_s, history
+
+
+def _jacobian(
+    grad: FloatArray,
+    row_interval: NDArray[np.int_],
+    colour: NDArray[np.int_],
+    offsets: NDArray[np.int_] | None,
+    n_int: int,
+) -> FloatArray:
+    """Dense (R, n-1) Jacobian of the rows from colour-direction differences (colors, R):
+    row r gets, for every interval within ``offsets`` of its own, its colour's difference."""
+    rows = grad.shape[1]
+    jac = np.zeros((rows, n_int))
+    if offsets is None:  # every interval its own direction
+        jac[:, :] = grad[colour, :].T
+        return jac
+    cols = row_interval[:, None] + offsets[None, :]
+    ok = (cols >= 0) & (cols < n_int)
+    r_idx = np.broadcast_to(np.arange(rows)[:, None], cols.shape)[ok]
+    c_idx = cols[ok]
+    jac[r_idx, c_idx] = grad[colour[c_idx], r_idx]
+    return jac
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ from .errors import (
 )
 from .feasibility import POWERS, UnitRatios
 from .ik import ALL_BRANCHES, Branch, ik_branch
+from .limits import Limits
 from .optimize import (
     Evaluator,
     GeneticSettings,
@@ -58,6 +59,13 @@ __all__ = [
 
 #: Samples per knot span of the certification grid (on top of every control-period sample).
 CERTIFY_SAMPLES_PER_SPAN = 256
+#: SLP iterations of every valid IK branch, and of the polish of the best one.
+BRANCH_ITERATIONS = 8
+POLISH_ITERATIONS = 100
+#: The optimum is checked on a grid this many times denser than the search's, and searched
+#: again there when it needs more than REFINE_TOLERANCE (relative) more time on it.
+REFINE_FACTOR = 4
+REFINE_TOLERANCE = 1e-5
 #: Ratios up to 1 + this count as within the limit (floating-point slack only).
 RATIO_TOLERANCE = 1e-9
 
@@ -207,10 +215,10 @@ def plan(
         ratios, duration, history = res.ratios, res.duration_s, res.history_s
     else:
         best: OptimizationResult | None = None
-        # the max over samples is not smooth: SLSQP gets within ~1e-3 in ~12 iterations and
-        # then zigzags, so every branch gets a short run and the best one a longer polish
-        iterations, polish_iterations = (6 if smooth else 12), 30
-        budget = iterations * len(valid) + (0 if smooth else polish_iterations * starts.shape[0])
+        # every valid branch gets a short run from its best start, the best one a polish
+        # that continues from where its short run ended
+        iterations, polish_iterations = BRANCH_ITERATIONS, POLISH_ITERATIONS
+        budget = iterations * len(valid) + polish_iterations
         stage = _Stage(progress, "exact", budget)
         for i, b in enumerate(branches):
             if b not in valid:
@@ -229,12 +237,13 @@ def plan(
             polish = optimize_exact(
                 evaluate,
                 best.branch,
-                starts,
+                best.ratios[None, :],
                 max_iterations=polish_iterations,
                 on_iteration=stage.callback,
             )
             if polish.duration_s < best.duration_s:
                 best = polish
+            best = _refine(problem, search_limits, opts, scenario, evaluate, best, starts, stage)
         stage.finish(best.duration_s)
         branch, ratios, duration = best.branch, best.ratios, best.duration_s
     spline = None
@@ -310,6 +319,38 @@ def _describe_limit(scenario: Scenario, constraint: str, axis: int) -> str:
         return f"{constraint} of joint {axis + 1} (limit {limit_deg:.6g} {joint_unit})"
     unit = metre_unit if axis < 3 else rad_unit
     return f"{constraint} of pose axis {axis + 1} (limit {field[axis]:.6g} {unit})"
+
+
+def _refine(
+    problem: PathProblem,
+    limits: Limits,
+    opts: PlanOptions,
+    scenario: Scenario,
+    evaluate: Evaluator,
+    best: OptimizationResult,
+    starts: FloatArray,
+    stage: _Stage,
+) -> OptimizationResult:
+    """Check the optimum on a grid :data:`REFINE_FACTOR` times denser than the search's; when
+    it needs more time there (a narrow peak between the search samples, or a path that leaves
+    its branch between them), search again on the denser grid from the optimum, or from the
+    starts when the optimum is invalid there. Returns the better result on the denser grid."""
+    fine = Evaluator(
+        problem, limits, opts.feasibility, scenario.start_configuration_rad,
+        per_span=REFINE_FACTOR * evaluate.per_span,
+    )  # fmt: skip
+    t_fine = float(fine(best.ratios[None, :], [best.branch]).min_duration()[0])
+    if t_fine <= best.duration_s * (1.0 + REFINE_TOLERANCE):
+        evaluate.evaluations += fine.evaluations
+        return best
+    first = best.ratios[None, :] if math.isfinite(t_fine) else starts
+    refined = optimize_exact(
+        fine, best.branch, first, max_iterations=POLISH_ITERATIONS, on_iteration=stage.callback
+    )
+    evaluate.evaluations += fine.evaluations
+    if refined.duration_s < t_fine:
+        return refined
+    return replace(best, duration_s=t_fine)
 
 
 def _check_reachable_duration(

@@ -1,0 +1,97 @@
+"""Linear programs for the optimizers, solved by HiGHS through its own bindings (``highspy``).
+
+``highspy`` imports in ~10 ms where ``scipy.optimize`` (whose ``linprog`` wraps the same solver)
+takes ~0.4 s, which a CLI that plans one small scenario cannot afford. The bindings are
+imported on the first solve; each thread keeps one solver instance.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+_INF = 1e30
+_LOCK = threading.Lock()
+_LOCAL = threading.local()
+_BANNER_SHOWN = False
+
+
+def _solver() -> Any:
+    """This thread's HiGHS instance, silent. HiGHS prints a banner to the process's stdout
+    (file descriptor 1) when the first instance is made: it goes to the null device instead,
+    so that the planner's output stays its own."""
+    global _BANNER_SHOWN
+    h = getattr(_LOCAL, "highs", None)
+    if h is None:
+        import highspy
+
+        with _LOCK:
+            if _BANNER_SHOWN:
+                h = highspy.Highs()
+            else:
+                sys.stdout.flush()
+                saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+                os.dup2(null, 1)
+                try:
+                    h = highspy.Highs()
+                finally:
+                    os.dup2(saved, 1)
+                    os.close(saved)
+                    os.close(null)
+                _BANNER_SHOWN = True
+        h.setOptionValue("output_flag", False)
+        _LOCAL.highs = h
+    return h
+
+
+def solve_lp(
+    cost: FloatArray,
+    a_ub: FloatArray,
+    b_ub: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    a_eq: FloatArray | None = None,
+    b_eq: FloatArray | None = None,
+) -> FloatArray | None:
+    """``argmin cost . x`` s.t. ``a_ub x <= b_ub``, ``a_eq x = b_eq``, ``lower <= x <= upper``.
+
+    ``a_ub`` (r, n) and ``a_eq`` (e, n) are dense (only their nonzeros reach the solver); bounds
+    may be +-inf. Returns x (n,), or None when HiGHS does not report an optimum.
+    """
+    import highspy
+
+    n = cost.size
+    rows = [a_ub] if a_eq is None else [a_ub, a_eq]
+    a = np.vstack(rows) if len(rows) > 1 else a_ub
+    lo_rows = np.full(a_ub.shape[0], -_INF)
+    hi_rows = np.asarray(b_ub, dtype=float)
+    if a_eq is not None and b_eq is not None:
+        lo_rows = np.concatenate([lo_rows, b_eq])
+        hi_rows = np.concatenate([hi_rows, b_eq])
+    col, row = np.nonzero(a.T)  # column-major order of the nonzeros
+    lp: Any = highspy.HighsLp()
+    lp.num_col_ = n
+    lp.num_row_ = a.shape[0]
+    lp.col_cost_ = np.asarray(cost, dtype=float)
+    lp.col_lower_ = np.clip(np.asarray(lower, dtype=float), -_INF, _INF)
+    lp.col_upper_ = np.clip(np.asarray(upper, dtype=float), -_INF, _INF)
+    lp.row_lower_ = lo_rows
+    lp.row_upper_ = np.clip(hi_rows, -_INF, _INF)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=n))])
+    lp.a_matrix_.index_ = row.astype(np.int32)
+    lp.a_matrix_.value_ = a.T[col, row]
+    h = _solver()
+    h.clearModel()
+    h.passModel(lp)
+    h.run()
+    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        return None
+    return np.asarray(h.getSolution().col_value, dtype=np.float64)
