@@ -187,7 +187,46 @@ def interpolation_control_points(
     zeros = np.zeros(pts.shape[:-2] + (2 * len(end_orders), pts.shape[-1]))
     rhs = np.concatenate([pts, zeros], axis=-2)
     rhs = np.broadcast_to(rhs, a.shape[:-2] + rhs.shape[-2:])
+    if a.shape[-1] >= BANDED_FROM:
+        return solve_banded_rows(a, rhs)
     return np.linalg.solve(a, rhs)
+
+
+#: Interpolation systems of at least this many control points are solved as banded systems.
+BANDED_FROM = 40
+
+
+def solve_banded_rows(a: FloatArray, rhs: FloatArray) -> FloatArray:
+    """``a^-1 rhs`` for square systems (..., n, n) whose rows, ordered by their first nonzero
+    column, form a band (B-spline collocation: each row has at most degree + 1 nonzeros).
+
+    LAPACK's banded solver with partial pivoting (``scipy.linalg.solve_banded``, imported here
+    only), O(n band**2) per system instead of the dense O(n**3), which also stays clear of the
+    threaded dense BLAS kernels (on a busy machine their threads cost more than the work).
+    """
+    from scipy.linalg import solve_banded
+
+    n = a.shape[-1]
+    flat_a = a.reshape(-1, n, n)
+    flat_b = rhs.reshape(-1, n, rhs.shape[-1])
+    nz = np.any(flat_a != 0.0, axis=0)
+    order = np.argsort(np.argmax(nz, axis=1), kind="stable")
+    nz = nz[order]
+    rows = np.arange(n)
+    first, last = np.argmax(nz, axis=1), n - 1 - np.argmax(nz[:, ::-1], axis=1)
+    lower, upper = int(np.max(rows - first)), int(np.max(last - rows))
+    out = np.empty(flat_b.shape)
+    for k in range(flat_a.shape[0]):
+        ap = flat_a[k, order]
+        ab = np.zeros((lower + upper + 1, n))
+        for off in range(-upper, lower + 1):  # ab[upper + i - j, j] = a[i, j]
+            diag = np.diagonal(ap, offset=-off)
+            if off >= 0:
+                ab[upper + off, : n - off] = diag
+            else:
+                ab[upper + off, -off:] = diag
+        out[k] = solve_banded((lower, upper), ab, flat_b[k, order])
+    return out.reshape(rhs.shape)
 
 
 def derivative_control_points(

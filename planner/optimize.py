@@ -76,20 +76,33 @@ class Evaluator:
         self.evaluations = 0
 
     def __call__(
-        self, ratios: FloatArray, branches: Sequence[Branch], per_span: int | None = None
+        self,
+        ratios: FloatArray,
+        branches: Sequence[Branch],
+        per_span: int | None = None,
+        *,
+        paired: bool = False,
     ) -> UnitRatios:
-        """Unit ratios for ratio vectors (batch, n-1) x branches (branch-major batch)."""
+        """Unit ratios for ratio vectors (batch, n-1) x branches (branch-major batch; with
+        ``paired``, vector i in ``branches[i]`` only)."""
         ratios = np.atleast_2d(ratios)
-        self.evaluations += ratios.shape[0] * len(branches)
-        samples = self.problem.sample(ratios, per_span or self.per_span, branches, self.q_reference)
+        self.evaluations += ratios.shape[0] * (1 if paired else len(branches))
+        samples = self.problem.sample(
+            ratios, per_span or self.per_span, branches, self.q_reference, paired=paired
+        )
         return unit_ratios(self.problem, samples, self.limits, self.mode)
 
-    def spans(self, ratios: FloatArray, branches: Sequence[Branch]) -> SpanRatios:
-        """Per-knot-span unit ratios (:mod:`planner.spans`) of ratio vectors (batch, n-1)
-        x branches (branch-major batch), on the same samples as :meth:`__call__`."""
+    def spans(
+        self, ratios: FloatArray, branches: Sequence[Branch], *, paired: bool = False
+    ) -> SpanRatios:
+        """Unit ratios in rows (:mod:`planner.spans`) of ratio vectors (batch, n-1) x branches
+        (branch-major batch; ``paired``: vector i in branch i), on the samples of
+        :meth:`__call__`."""
         ratios = np.atleast_2d(ratios)
-        self.evaluations += ratios.shape[0] * len(branches)
-        samples = self.problem.sample(ratios, self.per_span, branches, self.q_reference)
+        self.evaluations += ratios.shape[0] * (1 if paired else len(branches))
+        samples = self.problem.sample(
+            ratios, self.per_span, branches, self.q_reference, paired=paired
+        )
         return span_unit_ratios(self.problem, samples, self.per_span, self.limits, self.mode)
 
     def span_interval(self, ratios: FloatArray) -> NDArray[np.int_]:
@@ -134,8 +147,9 @@ class OptimizationResult:
 
 #: Intervals perturbed together in one finite-difference direction are this many apart: a
 #: span's ratios are attributed to the intervals within half of it (the influence of an
-#: interval on a span decays ~0.27 per span for the cubic, so the neglected share is < 1e-3).
-COLOR_SPACING = 11
+#: interval on a span decays ~0.27 per span for the cubic, so the neglected share is ~0.5 %,
+#: which costs the SLP a little of its convergence rate, not its accuracy).
+COLOR_SPACING = 7
 #: Forward-difference step of the log-durations.
 FD_STEP = 1e-6
 #: Rows (span, constraint, axis) below this fraction of the binding level stay out of a step.
@@ -145,8 +159,11 @@ INITIAL_TRUST = 0.2
 MIN_TRUST = 1e-6
 #: A step predicting less than this relative gain of T ends the search (far below 1 ms).
 GAIN_TOLERANCE = 1e-8
+#: Searches of other branches this much slower than the best one after a few iterations are
+#: given up (their rows differ, but a few iterations in, T is within ~0.5 % of its end).
+PRUNE_MARGIN = 0.03
 #: Accepted steps gaining less than this fraction of T, ``STALLS`` in a row, end the search.
-STALL_GAIN = 1e-6
+STALL_GAIN = 1e-5
 STALLS = 3
 
 
@@ -163,18 +180,20 @@ class _Point:
 
 
 def _rows(
-    evaluate: Evaluator, branch: Branch, y: FloatArray
+    evaluate: Evaluator, branches: Sequence[Branch], y: FloatArray
 ) -> tuple[FloatArray, FloatArray, NDArray[np.int_], FloatArray]:
-    """Row values of log-durations ``y`` (batch, n-1): ``(log d (batch, R), least feasible
-    duration (batch,) s, span of each row (R,), 1 for rows that scale with 1/T else 0 (R,))``.
+    """Row values of log-durations ``y`` (batch, n-1), row i in ``branches[i]``:
+    ``(log d (batch, R), least feasible duration (batch,) s, knot span of each row (R,),
+    1 for rows that scale with 1/T else 0 (R,))``.
 
-    A row is one constraint and axis on one knot span; ``d`` is the factor by which the whole
-    motion would have to be slowed for that row alone (ratio at the durations ``exp(y)`` to the
-    power 1/k), or the ratio itself for a range (k = 0): feasible means ``d <= 1`` everywhere.
+    A row is one constraint and axis at one sample (or one span's velocity peak); ``d`` is the
+    factor by which the whole motion would have to be slowed for that row alone (its ratio at
+    the durations ``exp(y)`` to the power 1/k), or the ratio itself for a range (k = 0):
+    feasible means ``d <= 1`` everywhere.
     """
     h = np.exp(y)
     total = h.sum(axis=1)
-    sr = evaluate.spans(h / total[:, None], [branch])
+    sr = evaluate.spans(h / total[:, None], branches, paired=True)
     cols, spans, scales = [], [], []
     need = np.where(sr.valid, 0.0, np.inf)
     with np.errstate(all="ignore"):
@@ -207,81 +226,142 @@ def optimize_exact(
     ``max_iterations`` bounds the iterations of each start; ``on_iteration`` is called after
     every iteration with the best duration so far (s).
     """
-    t0 = evaluate(starts, [branch]).min_duration()
-    best = OptimizationResult(starts[0], np.inf, branch, evaluate.evaluations, ())
-    history: list[float] = []
-    for start, t_start in zip(starts, t0, strict=True):
-        if not np.isfinite(t_start) or t_start >= _BIG_S:
-            continue
-        ratios, t, hist = _slp(evaluate, branch, start, float(t_start), max_iterations,
-                               best.duration_s, on_iteration)  # fmt: skip
-        history += hist
-        if t < best.duration_s:
-            best = OptimizationResult(ratios, t, branch, 0, ())
-    return OptimizationResult(
-        best.ratios, best.duration_s, branch, evaluate.evaluations, tuple(history)
+    results = optimize_exact_branches(
+        evaluate, [branch] * starts.shape[0], starts, max_iterations, on_iteration
     )
+    best = min(results, key=lambda r: r.duration_s)
+    history = tuple(t for r in results for t in r.history_s)
+    return OptimizationResult(best.ratios, best.duration_s, branch, evaluate.evaluations, history)
 
 
-def _slp(
+def optimize_exact_branches(
     evaluate: Evaluator,
-    branch: Branch,
-    start: FloatArray,
-    t_start: float,
-    max_iterations: int,
-    best_before: float,
-    on_iteration: IterationCallback | None,
-) -> tuple[FloatArray, float, list[float]]:
-    """One SLP run from ratios ``start`` (n-1,) of least duration ``t_start`` (s):
-    ``(ratios, least duration s, history s)``."""
-    n_int = start.size
+    branches: Sequence[Branch],
+    starts: FloatArray,
+    max_iterations: int = 100,
+    on_iteration: IterationCallback | None = None,
+    prune_after: int | None = None,
+) -> list[OptimizationResult]:
+    """One SLP search per (branch, start) pair: ``branches[i]`` from ratios ``starts[i]``
+    (k, n-1), all searches advancing in lockstep so that each iteration is one batched path
+    evaluation. Returns one result per pair (duration inf where a start is infeasible).
+
+    ``prune_after``: after that many iterations, searches more than :data:`PRUNE_MARGIN`
+    slower than the best stop where they are.
+
+    ``on_iteration`` is called once per search and iteration with the best duration so far (s).
+    """
+    t0 = evaluate(starts, branches, paired=True).min_duration()
+    n_int = starts.shape[1]
     spacing = min(COLOR_SPACING, n_int)
     colour = np.arange(n_int) % spacing
     directions = (colour[None, :] == np.arange(spacing)[:, None]).astype(float) * FD_STEP
     offsets = None if spacing == n_int else np.arange(-(spacing // 2), spacing // 2 + 1)
-    span_interval = evaluate.span_interval(start)
+    span_interval = evaluate.span_interval(starts[0])
 
-    def point(y: FloatArray) -> _Point:
-        log_d, need, span, scales = _rows(evaluate, branch, np.vstack([y, y + directions]))
-        with np.errstate(invalid="ignore"):
-            grad = np.nan_to_num((log_d[1:] - log_d[0]) / FD_STEP, posinf=0.0, neginf=0.0)
-        return _Point(y, float(need[0]), log_d[0], grad, span, scales)
+    def points(ys: list[FloatArray], which: list[int]) -> list[_Point]:
+        batch = np.vstack([np.vstack([y, y + directions]) for y in ys])
+        rows_branches = [branches[i] for i in which for _ in range(spacing + 1)]
+        log_d, need, span, scales = _rows(evaluate, rows_branches, batch)
+        out = []
+        for j, y in enumerate(ys):
+            ld = log_d[j * (spacing + 1) : (j + 1) * (spacing + 1)]
+            with np.errstate(invalid="ignore"):
+                grad = np.nan_to_num((ld[1:] - ld[0]) / FD_STEP, posinf=0.0, neginf=0.0)
+            out.append(_Point(y, float(need[j * (spacing + 1)]), ld[0], grad, span, scales))
+        return out
 
-    cur = point(np.log(start * t_start))
-    row_interval = span_interval[cur.row_span]
-    trust, stalls = INITIAL_TRUST, 0
-    history: list[float] = []
-    for _ in range(max_iterations):
+    live = [i for i in range(len(branches)) if np.isfinite(t0[i]) and t0[i] < _BIG_S]
+    state: dict[int, _Search] = {}
+    if live:
+        firsts = points([np.log(starts[i] * t0[i]) for i in live], live)
+        state = {i: _Search(p) for i, p in zip(live, firsts, strict=True)}
+    row_interval = span_interval[firsts[0].row_span] if live else np.zeros(0, dtype=int)
+    best_so_far = min((p.cur.duration_s for p in state.values()), default=np.inf)
+    for iteration in range(max_iterations):
+        if iteration == prune_after:
+            for search in state.values():
+                search.done |= search.cur.duration_s > best_so_far * (1.0 + PRUNE_MARGIN)
+        steps: dict[int, tuple[FloatArray, float]] = {}
+        for i, search in state.items():
+            if search.done:
+                continue
+            step = search.propose(row_interval, colour, offsets, n_int)
+            if step is None:
+                search.done = True
+            else:
+                steps[i] = step
+        if not steps:
+            break
+        which = list(steps)
+        trials = points([steps[i][0] for i in which], which)
+        for i, trial in zip(which, trials, strict=True):
+            state[i].update(trial, steps[i][1])
+            best_so_far = min(best_so_far, state[i].cur.duration_s)
+            if on_iteration is not None:
+                on_iteration(best_so_far)
+    out = []
+    for i, branch in enumerate(branches):
+        if i not in state:
+            out.append(OptimizationResult(starts[i], np.inf, branch, evaluate.evaluations, ()))
+            continue
+        cur = state[i].cur
+        h = np.exp(cur.y)
+        out.append(OptimizationResult(h / h.sum(), cur.duration_s, branch, evaluate.evaluations,
+                                      tuple(state[i].history)))  # fmt: skip
+    return out
+
+
+class _Search:
+    """The trust-region state of one SLP search (see the module docstring)."""
+
+    def __init__(self, start: _Point) -> None:
+        self.cur = start
+        self.trust, self.stalls, self.done = INITIAL_TRUST, 0, False
+        self.history: list[float] = []
+        self._dy = np.zeros(0)
+
+    def propose(
+        self,
+        row_interval: NDArray[np.int_],
+        colour: NDArray[np.int_],
+        offsets: NDArray[np.int_] | None,
+        n_int: int,
+    ) -> tuple[FloatArray, float] | None:
+        """The next trial log-durations and the gain of T (s) the LP predicts, or None when
+        the search has converged."""
+        cur = self.cur
         h = np.exp(cur.y)
         shift = np.log(cur.duration_s / h.sum())  # to the least feasible durations
         log_d = cur.log_d - shift * cur.row_scale
         sel = np.flatnonzero(log_d >= np.log(ROW_FLOOR))
         jac = _jacobian(cur.grad[:, sel], row_interval[sel], colour, offsets, n_int)
         h_tight = h * cur.duration_s / h.sum()
-        dy = solve_lp(h_tight, jac, -log_d[sel], np.full(n_int, -trust), np.full(n_int, trust))
+        bound = np.full(n_int, self.trust)
+        dy = solve_lp(h_tight, jac, -log_d[sel], -bound, bound)
         if dy is None:
-            break
+            return None
         predicted = -float(h_tight @ dy)
         if predicted <= GAIN_TOLERANCE * cur.duration_s:
-            break
-        trial = point(cur.y + shift + dy)
-        gain = cur.duration_s - trial.duration_s
+            return None
+        self._dy = dy
+        return cur.y + shift + dy, predicted
+
+    def update(self, trial: _Point, predicted: float) -> None:
+        """Accept or reject a trial; adapt the trust radius; decide whether to stop."""
+        gain = self.cur.duration_s - trial.duration_s
         if gain > 0.0:
-            cur = trial
-            if gain > 0.5 * predicted and np.max(np.abs(dy)) > 0.9 * trust:
-                trust *= 2.0
+            self.cur = trial
+            if gain > 0.5 * predicted and np.max(np.abs(self._dy)) > 0.9 * self.trust:
+                self.trust *= 2.0
             elif gain < 0.25 * predicted:
-                trust *= 0.5
-            stalls = stalls + 1 if gain < STALL_GAIN * cur.duration_s else 0
+                self.trust *= 0.5
+            self.stalls = self.stalls + 1 if gain < STALL_GAIN * trial.duration_s else 0
         else:
-            trust *= 0.25
-        history.append(cur.duration_s)
-        if on_iteration is not None:
-            on_iteration(min(best_before, cur.duration_s))
-        if trust < MIN_TRUST or stalls >= STALLS:
-            break
-    h = np.exp(cur.y)
-    return h / h.sum(), cur.duration_s, history
+            self.trust *= 0.25
+        self.history.append(self.cur.duration_s)
+        if self.trust < MIN_TRUST or self.stalls >= STALLS:
+            self.done = True
 
 
 def _jacobian(

@@ -259,16 +259,19 @@ class PathProblem:
         per_span: int,
         branches: Sequence[Branch],
         q_reference: ArrayLike | None = None,
+        *,
+        paired: bool = False,
     ) -> PathSamples:
         """Evaluate the path for ratio vectors (batch, n-1) and several IK branches at once.
 
         ``per_span`` samples per knot span (knots included). The result has a batch of
         ``len(branches) * batch`` entries, branch-major: entry ``b * batch + i`` is branch
-        ``branches[b]`` with ratios ``i``. ``q_reference`` (6,) picks the 2 pi offset of the start.
+        ``branches[b]`` with ratios ``i``; with ``paired`` one entry per ratio vector, ratios
+        ``i`` in branch ``branches[i]``. ``q_reference`` (6,) picks the 2 pi offset of the start.
         """
         knots, ctrl, bp = self.spline(ratios)
         u = sample_parameters(bp, per_span)
-        return self.evaluate(knots, ctrl, u, branches, q_reference)
+        return self.evaluate(knots, ctrl, u, branches, q_reference, paired=paired)
 
     def evaluate(
         self,
@@ -277,13 +280,22 @@ class PathProblem:
         u: FloatArray,
         branches: Sequence[Branch],
         q_reference: ArrayLike | None = None,
+        *,
+        paired: bool = False,
     ) -> PathSamples:
-        """Evaluate given splines (batch) at parameters ``u`` (batch, S) for each branch."""
+        """Evaluate given splines (batch) at parameters ``u`` (batch, S) for each branch
+        (branch-major), or with ``paired`` spline ``i`` in branch ``branches[i]`` only."""
         derivs = evaluate_derivatives(knots, ctrl, self.degree, u, 3 if self.with_jerk else 2)
         pose, pose_d, pose_dd = derivs[:3]
-        nb = len(branches)
         flags = np.array([[b.shoulder, b.wrist, b.elbow] for b in branches], dtype=float)
-        flags = np.repeat(flags, u.shape[0], axis=0)[:, None, :]  # (nb*batch, 1, 3)
+        if paired:
+            if len(branches) != u.shape[0]:
+                raise PlannerError(f"{len(branches)} branches paired with {u.shape[0]} paths")
+            nb = 1
+            flags = flags[:, None, :]
+        else:
+            nb = len(branches)
+            flags = np.repeat(flags, u.shape[0], axis=0)[:, None, :]  # (nb*batch, 1, 3)
 
         def tile(a: FloatArray) -> FloatArray:
             return np.concatenate([a] * nb, axis=0) if nb > 1 else a

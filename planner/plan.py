@@ -34,6 +34,7 @@ from .optimize import (
     OptimizationResult,
     ProgressCallback,
     optimize_exact,
+    optimize_exact_branches,
     optimize_ga,
     start_ratios,
 )
@@ -61,11 +62,13 @@ __all__ = [
 CERTIFY_SAMPLES_PER_SPAN = 256
 #: SLP iterations of every valid IK branch, and of the polish of the best one.
 BRANCH_ITERATIONS = 8
+#: After this many iterations the branches far behind the best stop (optimize.PRUNE_MARGIN).
+BRANCH_PRUNE_AFTER = 3
 POLISH_ITERATIONS = 100
 #: The optimum is checked on a grid this many times denser than the search's, and searched
 #: again there when it needs more than REFINE_TOLERANCE (relative) more time on it.
 REFINE_FACTOR = 4
-REFINE_TOLERANCE = 1e-5
+REFINE_TOLERANCE = 5e-4
 #: Ratios up to 1 + this count as within the limit (floating-point slack only).
 RATIO_TOLERANCE = 1e-9
 
@@ -220,13 +223,15 @@ def plan(
         iterations, polish_iterations = BRANCH_ITERATIONS, POLISH_ITERATIONS
         budget = iterations * len(valid) + polish_iterations
         stage = _Stage(progress, "exact", budget)
-        for i, b in enumerate(branches):
-            if b not in valid:
-                continue
-            first = starts[int(np.argmin(t_screen[i]))][None, :]
-            res = optimize_exact(
-                evaluate, b, first, max_iterations=iterations, on_iteration=stage.callback
-            )
+        firsts = np.array([starts[int(np.argmin(t_screen[branches.index(b)]))] for b in valid])
+        for res in optimize_exact_branches(
+            evaluate,
+            valid,
+            firsts,
+            max_iterations=iterations,
+            on_iteration=stage.callback,
+            prune_after=BRANCH_PRUNE_AFTER,
+        ):
             if best is None or res.duration_s < best.duration_s:
                 best = res
         if best is None or not math.isfinite(best.duration_s):

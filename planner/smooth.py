@@ -28,12 +28,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linprog
 
 from .bspline import evaluate_derivatives
 from .errors import PlannerError
 from .ik import Branch
 from .limits import Limits
+from .lp import solve_lp
 from .path import PathProblem
 from .smooth_terms import (
     ConstraintKind,
@@ -80,7 +80,7 @@ class SmoothSettings:
     iterations: int = 50
     initial_trust: float = 0.005
     movement_penalty: float = 1e-3
-    tolerance: float = 3e-4
+    tolerance: float = 1e-4
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.margin) and 0.0 <= self.margin < 0.5):
@@ -349,15 +349,13 @@ def _lp_step(
     a_eq = np.hstack([((e[1:] - e[0]) / RATIO_STEP).T, ea, -ea, np.zeros((e.shape[1], 1))])
     penalty = settings.movement_penalty / (trust * nc)
     cost = np.concatenate([np.zeros(nf), np.full(2 * nc, penalty), [1.0]])
-    bounds = (
-        [(-trust * RATIO_TRUST, trust * RATIO_TRUST)] * nf
-        + [(0.0, trust)] * (2 * nc)
-        + [(-MAX_SPEEDUP_PER_STEP, 1.0)]
+    lower = np.concatenate(
+        [np.full(nf, -trust * RATIO_TRUST), np.zeros(2 * nc), [-MAX_SPEEDUP_PER_STEP]]
     )
-    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=-e[0], bounds=bounds, method="highs")
-    if res.status != 0 or res.x is None:
+    upper = np.concatenate([np.full(nf, trust * RATIO_TRUST), np.full(2 * nc, trust), [1.0]])
+    v = solve_lp(cost, a_ub, b_ub, lower, upper, a_eq, -e[0])
+    if v is None:
         return None
-    v = res.x
     x = np.clip(x0 + v[:nf], -LOG_RATIO_BOUND, LOG_RATIO_BOUND)
     ctrl = ctrl0 + (v[nf : nf + nc] - v[nf + nc : nf + 2 * nc]).reshape(n_ctrl, 6)
     # re-impose the key poses and end conditions at the new knots (least-norm correction)
