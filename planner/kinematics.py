@@ -70,13 +70,14 @@ def frame_chain(robot: RobotModel, q: ArrayLike) -> FloatArray:
     on a model without TCP). The TCP is rigid on link 6, so every Jacobian built from these
     frames is the TCP's."""
     links = link_transforms(robot, q)
-    frames = np.empty(links.shape[:-3] + (7, 4, 4))
-    frames[..., 0, :, :] = np.eye(4)
-    for i in range(6):
-        frames[..., i + 1, :, :] = frames[..., i, :, :] @ links[..., i, :, :]
+    lead = links.shape[:-3]
+    # the products run on contiguous (..., 4, 4) stacks (matmul on strided views is ~2x slower)
+    chain = [np.broadcast_to(np.eye(4), lead + (4, 4)), np.ascontiguousarray(links[..., 0, :, :])]
+    for i in range(1, 6):
+        chain.append(chain[-1] @ links[..., i, :, :])
     if robot.has_tcp:
-        frames[..., 6, :, :] = frames[..., 6, :, :] @ robot.tcp_in_flange
-    return frames
+        chain[6] = chain[6] @ robot.tcp_in_flange
+    return np.stack(chain, axis=-3)
 
 
 def forward_kinematics(robot: RobotModel, q: ArrayLike) -> FloatArray:

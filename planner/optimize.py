@@ -422,12 +422,30 @@ class GeneticSettings:
 
 
 def ga_fitness(
-    evaluate: Evaluator, branch: Branch, intervals_s: FloatArray, penalty_s: float
+    evaluate: Evaluator,
+    branch: Branch,
+    intervals_s: FloatArray,
+    penalty_s: float,
+    known: dict[bytes, bool] | None = None,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Paper eq. 26 for a population (P, n-1) of intervals: (fitness (P,) s, feasible (P,))."""
+    """Paper eq. 26 for a population (P, n-1) of intervals: (fitness (P,) s, feasible (P,)).
+
+    Identical individuals are evaluated once; ``known`` (interval bytes -> feasible) holds the
+    verdicts of earlier generations (tournament winners that skip crossover and mutation are
+    copies) and is updated with this one's.
+    """
     total = intervals_s.sum(axis=1)
-    ur = evaluate(intervals_s / total[:, None], [branch])
-    feasible = ur.min_duration() <= total
+    uniq, inverse = np.unique(intervals_s, axis=0, return_inverse=True)
+    keys = [row.tobytes() for row in uniq]
+    cache = {} if known is None else known
+    new = [i for i, key in enumerate(keys) if key not in cache]
+    if new:
+        fresh = uniq[new]
+        sums = fresh.sum(axis=1)
+        ok = evaluate(fresh / sums[:, None], [branch]).min_duration() <= sums
+        for i, verdict in zip(new, ok, strict=True):
+            cache[keys[i]] = bool(verdict)
+    feasible = np.array([cache[key] for key in keys], dtype=bool)[inverse.reshape(-1)]
     return total + penalty_s * (~feasible), feasible
 
 
@@ -444,7 +462,8 @@ def optimize_ga(
     rng = np.random.default_rng(seed)
     lo, hi = settings.interval_bounds_s
     pop = rng.uniform(lo, hi, size=(settings.population, n_intervals))
-    fit, feas = ga_fitness(evaluate, branch, pop, settings.penalty_s)
+    known: dict[bytes, bool] = {}
+    fit, feas = ga_fitness(evaluate, branch, pop, settings.penalty_s, known)
     history = []
     for gen in range(settings.generations):
         # tournament selection
@@ -465,7 +484,9 @@ def optimize_ga(
         mutate = rng.random(children.shape) < settings.mutation_probability
         children = np.where(mutate, rng.uniform(lo, hi, size=children.shape), children)
         children = np.clip(children, lo, hi)
-        child_fit, child_feas = ga_fitness(evaluate, branch, children, settings.penalty_s)
+        if len(known) > 4 * settings.population:  # keep the last generations' verdicts only
+            known = dict(list(known.items())[-2 * settings.population :])
+        child_fit, child_feas = ga_fitness(evaluate, branch, children, settings.penalty_s, known)
         # elitism: the best individual so far replaces the worst child
         elite = int(np.argmin(fit))
         worst = int(np.argmax(child_fit))

@@ -69,6 +69,8 @@ POLISH_ITERATIONS = 100
 #: again there when it needs more than REFINE_TOLERANCE (relative) more time on it.
 REFINE_FACTOR = 4
 REFINE_TOLERANCE = 5e-4
+#: Iterations of that second search (each costs REFINE_FACTOR times a search iteration).
+REFINE_ITERATIONS = 6
 #: Ratios up to 1 + this count as within the limit (floating-point slack only).
 RATIO_TOLERANCE = 1e-9
 
@@ -350,7 +352,7 @@ def _refine(
         return best
     first = best.ratios[None, :] if math.isfinite(t_fine) else starts
     refined = optimize_exact(
-        fine, best.branch, first, max_iterations=POLISH_ITERATIONS, on_iteration=stage.callback
+        fine, best.branch, first, max_iterations=REFINE_ITERATIONS, on_iteration=stage.callback
     )
     evaluate.evaluations += fine.evaluations
     if refined.duration_s < t_fine:
