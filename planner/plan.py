@@ -68,7 +68,7 @@ POLISH_ITERATIONS = 100
 #: The optimum is checked on a grid this many times denser than the search's, and searched
 #: again there when it needs more than REFINE_TOLERANCE (relative) more time on it.
 REFINE_FACTOR = 4
-REFINE_TOLERANCE = 5e-4
+REFINE_TOLERANCE = 1e-3
 #: Iterations of that second search (each costs REFINE_FACTOR times a search iteration).
 REFINE_ITERATIONS = 6
 #: Ratios up to 1 + this count as within the limit (floating-point slack only).
