@@ -32,11 +32,14 @@ from .feasibility import POWERS, UnitRatios, unit_ratios
 from .ik import Branch
 from .limits import Limits
 from .lp import solve_lp
-from .path import PathProblem
+from .path import PathProblem, PathSamples
 from .spans import SpanRatios, span_intervals, span_unit_ratios
 
 FloatArray = NDArray[np.float64]
 
+#: Most samples evaluated in one call (whole paths): larger batches leave the caches and get
+#: slower per sample.
+EVALUATION_CHUNK_SAMPLES = 4096
 #: Samples per knot span while searching; the result is certified on a much denser grid.
 SEARCH_SAMPLES_PER_SPAN = 12
 #: Bound on |log(interval_i / interval_0)| during the search (ratios within a factor ~55).
@@ -85,12 +88,18 @@ class Evaluator:
     ) -> UnitRatios:
         """Unit ratios for ratio vectors (batch, n-1) x branches (branch-major batch; with
         ``paired``, vector i in ``branches[i]`` only)."""
-        ratios = np.atleast_2d(ratios)
-        self.evaluations += ratios.shape[0] * (1 if paired else len(branches))
-        samples = self.problem.sample(
-            ratios, per_span or self.per_span, branches, self.q_reference, paired=paired
+        per_span = per_span or self.per_span
+        parts = [
+            unit_ratios(self.problem, samples, self.limits, self.mode)
+            for samples in self._samples(ratios, branches, per_span, paired)
+        ]
+        if len(parts) == 1:
+            return parts[0]
+        return UnitRatios(
+            {k: np.concatenate([p.values[k] for p in parts]) for k in parts[0].values},
+            {k: np.concatenate([p.where_u[k] for p in parts]) for k in parts[0].where_u},
+            np.concatenate([p.valid for p in parts]),
         )
-        return unit_ratios(self.problem, samples, self.limits, self.mode)
 
     def spans(
         self, ratios: FloatArray, branches: Sequence[Branch], *, paired: bool = False
@@ -98,12 +107,37 @@ class Evaluator:
         """Unit ratios in rows (:mod:`planner.spans`) of ratio vectors (batch, n-1) x branches
         (branch-major batch; ``paired``: vector i in branch i), on the samples of
         :meth:`__call__`."""
-        ratios = np.atleast_2d(ratios)
-        self.evaluations += ratios.shape[0] * (1 if paired else len(branches))
-        samples = self.problem.sample(
-            ratios, self.per_span, branches, self.q_reference, paired=paired
+        parts = [
+            span_unit_ratios(self.problem, samples, self.per_span, self.limits, self.mode)
+            for samples in self._samples(ratios, branches, self.per_span, paired)
+        ]
+        if len(parts) == 1:
+            return parts[0]
+        rows = tuple(
+            (name, np.concatenate([p.rows[i][1] for p in parts]), span)
+            for i, (name, _, span) in enumerate(parts[0].rows)
         )
-        return span_unit_ratios(self.problem, samples, self.per_span, self.limits, self.mode)
+        return SpanRatios(rows, np.concatenate([p.valid for p in parts]))
+
+    def _samples(
+        self, ratios: FloatArray, branches: Sequence[Branch], per_span: int, paired: bool
+    ) -> list[PathSamples]:
+        """The sampled paths, in groups of at most :data:`EVALUATION_CHUNK_SAMPLES` samples
+        (whole paths; the per-sample arrays of a group stay cache-sized), in batch order."""
+        ratios = np.atleast_2d(ratios)
+        if not paired:  # branch-major pairs
+            branches = [b for b in branches for _ in range(ratios.shape[0])]
+            ratios = np.tile(ratios, (len(branches) // ratios.shape[0], 1))
+        self.evaluations += ratios.shape[0]
+        per_path = (ratios.shape[1] * (self.problem.extra_knots + 1) + 2) * per_span + 1
+        group = max(1, EVALUATION_CHUNK_SAMPLES // per_path)
+        return [
+            self.problem.sample(
+                ratios[lo : lo + group], per_span, branches[lo : lo + group], self.q_reference,
+                paired=True,
+            )
+            for lo in range(0, ratios.shape[0], group)
+        ]  # fmt: skip
 
     def span_interval(self, ratios: FloatArray) -> NDArray[np.int_]:
         """Key-pose interval (spans,) of every knot span for ratios (n-1,)."""

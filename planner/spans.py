@@ -28,9 +28,9 @@ from .path import PathProblem, PathSamples
 FloatArray = NDArray[np.float64]
 
 
-#: Most floats of repeated knots and control points held at once while evaluating the rows
-#: of single samples (32 MB).
-ROW_BUDGET_FLOATS = 4_000_000
+#: Most floats of knots and control points copied per row while evaluating the rows of single
+#: samples at once (4 MB); above it each path's rows share views of its own.
+ROW_BUDGET_FLOATS = 500_000
 
 
 @dataclass(frozen=True)
@@ -111,11 +111,14 @@ def span_unit_ratios(
     sample_span = np.minimum(np.arange(n_s) // per_span, spans - 1)
     blocks: dict[str, list[FloatArray]] = {}
     per_row = samples.knots.shape[1] + samples.control_points[0].size
-    chunk = max(1, ROW_BUDGET_FLOATS // per_row)
-    flat = batch * n_s
-    for lo in range(0, flat, chunk):
-        hi = min(lo + chunk, flat)
-        ur = unit_ratios(problem, _single_samples(samples, lo, hi), limits, mode, span_peaks=False)
+    if batch * n_s * per_row <= ROW_BUDGET_FLOATS:  # small: one call, knots copied per row
+        pieces = [(0, batch * n_s, False)]
+    else:  # one path at a time: its knots and control points are shared views, not copies
+        pieces = [(b * n_s, (b + 1) * n_s, True) for b in range(batch)]
+    for lo, hi, shared in pieces:
+        ur = unit_ratios(
+            problem, _single_samples(samples, lo, hi, shared), limits, mode, span_peaks=False
+        )
         for name, v in ur.values.items():
             blocks.setdefault(name, []).append(v)
     out = [
@@ -135,14 +138,23 @@ def span_unit_ratios(
     return SpanRatios(tuple(out), samples.valid)
 
 
-def _single_samples(samples: PathSamples, lo: int, hi: int) -> PathSamples:
-    """Flat samples ``lo:hi`` of (batch * S) as paths of one sample each."""
+def _single_samples(samples: PathSamples, lo: int, hi: int, shared: bool) -> PathSamples:
+    """Flat samples ``lo:hi`` of (batch * S) as paths of one sample each. ``shared``: all of
+    one path, whose knots and control points every row then views (read-only, no copy)."""
     n_s = samples.u.shape[1]
     path = np.arange(lo, hi) // n_s
 
     def one(a: FloatArray) -> FloatArray:
         return a.reshape((-1, 1) + a.shape[2:])[lo:hi]
 
+    if shared:
+        p = lo // n_s
+        ctrl = np.broadcast_to(
+            samples.control_points[p], (hi - lo,) + samples.control_points.shape[1:]
+        )
+        knots = np.broadcast_to(samples.knots[p], (hi - lo,) + samples.knots.shape[1:])
+    else:
+        ctrl, knots = samples.control_points[path], samples.knots[path]
     return PathSamples(
         u=one(samples.u),
         pose=one(samples.pose),
@@ -151,8 +163,8 @@ def _single_samples(samples: PathSamples, lo: int, hi: int) -> PathSamples:
         q=one(samples.q),
         q_d=one(samples.q_d),
         q_dd=one(samples.q_dd),
-        control_points=samples.control_points[path],
-        knots=samples.knots[path],
+        control_points=ctrl,
+        knots=knots,
         valid=samples.valid[path],
         reason=tuple(samples.reason[i] for i in path),
         pose_ddd=None if samples.pose_ddd is None else one(samples.pose_ddd),
