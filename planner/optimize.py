@@ -1,11 +1,19 @@
 """Time optimization of the interval durations (paper eqs. 26-27), two ways.
 
 ``exact``: for fixed interval *ratios* the path is fixed and the least feasible duration is
-closed form (:meth:`UnitRatios.min_duration`), so only the n-2 free ratios are searched. The
-minimax "least T over ratios" is solved in epigraph form with SLSQP: minimise ``t`` subject
-to ``t >= ratio_c(x) ** (1/k_c)`` for every constraint and axis (``k`` the power of 1/T), with
-``x`` the log-ratios relative to the first interval and forward-difference gradients evaluated
-as one batched call. Several deterministic starts; the best is kept.
+closed form (:meth:`UnitRatios.min_duration`). The search works on the log-durations
+``y = log h`` (s) of the n-1 intervals: minimise ``T = sum h`` subject to every *row* being
+within its limit, a row being one constraint and axis at one search sample (or one cubic
+span's closed-form velocity peak, :mod:`planner.spans`) with its ratio ``d`` expressed as the
+factor by which the whole motion would have to slow down for it (power 1/k; ranges as they
+are). Each row is a smooth function of the few intervals around it, so the search is a
+sequential linear program in a trust region: linearise the rows near the binding level
+(``log d + grad . dy <= 0``), solve one sparse LP for ``dy`` (HiGHS, :mod:`planner.lp`),
+measure the true least duration of the new ratios, accept or shrink. The gradients are
+forward differences in :data:`COLOR_SPACING` + 1 batched path evaluations whatever the number
+of intervals: intervals that far apart are perturbed together (graph colouring of the banded
+Jacobian). An accepted point is rescaled to its least feasible duration, so every iterate is
+a feasible path. Every start given is searched; the best is kept.
 
 ``ga``: the paper's genetic algorithm over the interval durations in seconds, fitness = sum of
 intervals + penalty when infeasible; a whole generation is evaluated in one batched call.
@@ -18,16 +26,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 
 from .bounds import MAX_DURATION_S
 from .feasibility import POWERS, UnitRatios, unit_ratios
 from .ik import Branch
 from .limits import Limits
-from .path import PathProblem
+from .lp import solve_lp
+from .path import PathProblem, PathSamples
+from .spans import SpanRatios, span_intervals, span_unit_ratios
 
 FloatArray = NDArray[np.float64]
 
+#: Most samples evaluated in one call (whole paths): larger batches leave the caches and get
+#: slower per sample.
+EVALUATION_CHUNK_SAMPLES = 4096
 #: Samples per knot span while searching; the result is certified on a much denser grid.
 SEARCH_SAMPLES_PER_SPAN = 12
 #: Bound on |log(interval_i / interval_0)| during the search (ratios within a factor ~55).
@@ -67,13 +79,69 @@ class Evaluator:
         self.evaluations = 0
 
     def __call__(
-        self, ratios: FloatArray, branches: Sequence[Branch], per_span: int | None = None
+        self,
+        ratios: FloatArray,
+        branches: Sequence[Branch],
+        per_span: int | None = None,
+        *,
+        paired: bool = False,
     ) -> UnitRatios:
-        """Unit ratios for ratio vectors (batch, n-1) x branches (branch-major batch)."""
+        """Unit ratios for ratio vectors (batch, n-1) x branches (branch-major batch; with
+        ``paired``, vector i in ``branches[i]`` only)."""
+        per_span = per_span or self.per_span
+        parts = [
+            unit_ratios(self.problem, samples, self.limits, self.mode)
+            for samples in self._samples(ratios, branches, per_span, paired)
+        ]
+        if len(parts) == 1:
+            return parts[0]
+        return UnitRatios(
+            {k: np.concatenate([p.values[k] for p in parts]) for k in parts[0].values},
+            {k: np.concatenate([p.where_u[k] for p in parts]) for k in parts[0].where_u},
+            np.concatenate([p.valid for p in parts]),
+        )
+
+    def spans(
+        self, ratios: FloatArray, branches: Sequence[Branch], *, paired: bool = False
+    ) -> SpanRatios:
+        """Unit ratios in rows (:mod:`planner.spans`) of ratio vectors (batch, n-1) x branches
+        (branch-major batch; ``paired``: vector i in branch i), on the samples of
+        :meth:`__call__`."""
+        parts = [
+            span_unit_ratios(self.problem, samples, self.per_span, self.limits, self.mode)
+            for samples in self._samples(ratios, branches, self.per_span, paired)
+        ]
+        if len(parts) == 1:
+            return parts[0]
+        rows = tuple(
+            (name, np.concatenate([p.rows[i][1] for p in parts]), span)
+            for i, (name, _, span) in enumerate(parts[0].rows)
+        )
+        return SpanRatios(rows, np.concatenate([p.valid for p in parts]))
+
+    def _samples(
+        self, ratios: FloatArray, branches: Sequence[Branch], per_span: int, paired: bool
+    ) -> list[PathSamples]:
+        """The sampled paths, in groups of at most :data:`EVALUATION_CHUNK_SAMPLES` samples
+        (whole paths; the per-sample arrays of a group stay cache-sized), in batch order."""
         ratios = np.atleast_2d(ratios)
-        self.evaluations += ratios.shape[0] * len(branches)
-        samples = self.problem.sample(ratios, per_span or self.per_span, branches, self.q_reference)
-        return unit_ratios(self.problem, samples, self.limits, self.mode)
+        if not paired:  # branch-major pairs
+            branches = [b for b in branches for _ in range(ratios.shape[0])]
+            ratios = np.tile(ratios, (len(branches) // ratios.shape[0], 1))
+        self.evaluations += ratios.shape[0]
+        per_path = (ratios.shape[1] * (self.problem.extra_knots + 1) + 2) * per_span + 1
+        group = max(1, EVALUATION_CHUNK_SAMPLES // per_path)
+        return [
+            self.problem.sample(
+                ratios[lo : lo + group], per_span, branches[lo : lo + group], self.q_reference,
+                paired=True,
+            )
+            for lo in range(0, ratios.shape[0], group)
+        ]  # fmt: skip
+
+    def span_interval(self, ratios: FloatArray) -> NDArray[np.int_]:
+        """Key-pose interval (spans,) of every knot span for ratios (n-1,)."""
+        return span_intervals(self.problem, ratios)
 
 
 def ratios_from_log(x: FloatArray) -> FloatArray:
@@ -111,17 +179,72 @@ class OptimizationResult:
     history_s: tuple[float, ...] = field(default=())
 
 
-def _constraint_values(ur: UnitRatios) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Per (constraint, axis) columns: duration bounds (k > 0) or range ratios - 1 (k = 0)."""
-    cols, kinds = [], []
-    for name, v in ur.values.items():
-        k = POWERS[name]
-        val = v ** (1.0 / k) if k else v - 1.0
-        cols.append(np.where(np.isfinite(val), val, _BIG_S))
-        kinds.append(np.full(v.shape[1], k > 0))
-    out = np.concatenate(cols, axis=1)
-    out = np.where(ur.valid[:, None], out, _BIG_S)
-    return out, np.concatenate(kinds)
+#: Intervals perturbed together in one finite-difference direction are this many apart: a
+#: span's ratios are attributed to the intervals within half of it (the influence of an
+#: interval on a span decays ~0.27 per span for the cubic, so the neglected share is ~0.5 %,
+#: which costs the SLP a little of its convergence rate, not its accuracy).
+COLOR_SPACING = 7
+#: Forward-difference step of the log-durations.
+FD_STEP = 1e-6
+#: Rows (span, constraint, axis) below this fraction of the binding level stay out of a step.
+ROW_FLOOR = 0.6
+#: First trust radius of the log-durations, and the smallest before the search stops.
+INITIAL_TRUST = 0.2
+MIN_TRUST = 1e-6
+#: A step predicting less than this relative gain of T ends the search (far below 1 ms).
+GAIN_TOLERANCE = 1e-8
+#: Searches of other branches this much slower than the best one after a few iterations are
+#: given up (their rows differ, but a few iterations in, T is within ~0.5 % of its end).
+PRUNE_MARGIN = 0.03
+#: Accepted steps gaining less than this fraction of T, ``STALLS`` in a row, end the search.
+STALL_GAIN = 1e-5
+STALLS = 3
+
+
+@dataclass
+class _Point:
+    """A path of one branch at interval durations ``exp(y)`` with its per-span rows."""
+
+    y: FloatArray  # (n-1,) log-durations, log s
+    duration_s: float  # least feasible duration of the ratios (inf when none)
+    log_d: FloatArray  # (R,) log of each row's duration factor at T = sum(exp(y))
+    grad: FloatArray  # (colors, R) forward differences of log_d per colour direction
+    row_span: NDArray[np.int_]  # (R,) knot span of each row
+    row_scale: FloatArray  # (R,) 1 for rows that scale with 1/T, 0 for ranges
+
+
+def _rows(
+    evaluate: Evaluator, branches: Sequence[Branch], y: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArray[np.int_], FloatArray]:
+    """Row values of log-durations ``y`` (batch, n-1), row i in ``branches[i]``:
+    ``(log d (batch, R), least feasible duration (batch,) s, knot span of each row (R,),
+    1 for rows that scale with 1/T else 0 (R,))``.
+
+    A row is one constraint and axis at one sample (or one span's velocity peak); ``d`` is the
+    factor by which the whole motion would have to be slowed for that row alone (its ratio at
+    the durations ``exp(y)`` to the power 1/k), or the ratio itself for a range (k = 0):
+    feasible means ``d <= 1`` everywhere.
+    """
+    h = np.exp(y)
+    total = h.sum(axis=1)
+    sr = evaluate.spans(h / total[:, None], branches, paired=True)
+    cols, spans, scales = [], [], []
+    need = np.where(sr.valid, 0.0, np.inf)
+    with np.errstate(all="ignore"):
+        for name, v, span in sr.rows:
+            k = POWERS[name]
+            v = np.nan_to_num(v, nan=np.inf)
+            if k:
+                unit = v ** (1.0 / k)  # (batch, R, axes): duration the row needs, s
+                need = np.maximum(need, unit.max(axis=(1, 2)))
+                d = unit / total[:, None, None]
+            else:
+                need = np.where(v.max(axis=(1, 2)) > 1.0, np.inf, need)
+                d = v
+            cols.append(np.log(d).reshape(d.shape[0], -1))
+            spans.append(np.repeat(span, v.shape[2]))
+            scales.append(np.full(v.shape[1] * v.shape[2], 1.0 if k else 0.0))
+    return np.concatenate(cols, axis=1), need, np.concatenate(spans), np.concatenate(scales)
 
 
 def optimize_exact(
@@ -131,79 +254,170 @@ def optimize_exact(
     max_iterations: int = 100,
     on_iteration: IterationCallback | None = None,
 ) -> OptimizationResult:
-    """Least-duration ratios for one branch by SLSQP from each start (see module docstring).
+    """Least-duration ratios for one branch by sequential linear programming from each of
+    ``starts`` (k, n-1) (see the module docstring); the best is kept.
 
-    ``on_iteration`` is called after every SLSQP iteration with the best duration so far (s).
+    ``max_iterations`` bounds the iterations of each start; ``on_iteration`` is called after
+    every iteration with the best duration so far (s).
     """
-    best_x: FloatArray | None = None
-    best_t = np.inf
-    history = []
-    n_free = starts.shape[1] - 1
-    step = 1e-6
-    for start in starts:
-        x0 = np.clip(np.log(start[1:] / start[0]), -LOG_RATIO_BOUND, LOG_RATIO_BOUND)
-        cache: dict[tuple[float, ...], tuple[FloatArray, FloatArray, NDArray[np.bool_]]] = {}
-        seen: list[tuple[float, FloatArray]] = []
-
-        def ev(
-            x: FloatArray,
-            cache: dict = cache,  # type: ignore[type-arg]
-            seen: list = seen,  # type: ignore[type-arg]
-        ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-            key = tuple(np.round(x, 15))
-            if key not in cache:
-                pts = np.vstack([x, x + step * np.eye(n_free)])
-                vals, kinds = _constraint_values(evaluate(ratios_from_log(pts), [branch]))
-                cache.clear()
-                cache[key] = (vals[0], (vals[1:] - vals[0]) / step, kinds)
-                # every evaluated point is a candidate: keep the best true duration seen
-                ok = not np.any(vals[0][~kinds] > 0.0)
-                seen.append((float(np.max(vals[0][kinds])) if ok else np.inf, x.copy()))
-            return cache[key]
-
-        def cons(z: FloatArray) -> FloatArray:
-            h, _, kinds = ev(z[:-1])
-            return np.where(kinds, z[-1] - h, -h)
-
-        def cons_jac(z: FloatArray) -> FloatArray:
-            _, g, kinds = ev(z[:-1])
-            jac = np.zeros((g.shape[1], z.size))
-            jac[:, :-1] = -g.T
-            jac[:, -1] = kinds.astype(float)
-            return jac
-
-        h0, _, kinds0 = ev(x0)
-        if np.any(~kinds0 & (h0 > 0)) or not np.all(h0 < _BIG_S):
-            continue
-        z0 = np.concatenate([x0, [np.max(h0[kinds0])]])
-
-        def iteration(
-            _z: FloatArray,
-            seen: list = seen,  # type: ignore[type-arg]
-            before: float = best_t,
-        ) -> None:
-            if on_iteration is not None:
-                on_iteration(min(before, min(t for t, _ in seen)))
-
-        minimize(
-            lambda z: z[-1],
-            z0,
-            jac=lambda z: np.eye(z.size)[-1],
-            method="SLSQP",
-            constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
-            bounds=[(-LOG_RATIO_BOUND, LOG_RATIO_BOUND)] * n_free + [(0.0, None)],
-            options={"maxiter": max_iterations, "ftol": SLSQP_FTOL_S},
-            callback=iteration,
-        )
-        t, x = min(seen, key=lambda item: item[0])
-        history.append(t)
-        if t < best_t:
-            best_x, best_t = x, t
-    if best_x is None:
-        return OptimizationResult(starts[0], np.inf, branch, evaluate.evaluations, tuple(history))
-    return OptimizationResult(
-        ratios_from_log(best_x)[0], best_t, branch, evaluate.evaluations, tuple(history)
+    results = optimize_exact_branches(
+        evaluate, [branch] * starts.shape[0], starts, max_iterations, on_iteration
     )
+    best = min(results, key=lambda r: r.duration_s)
+    history = tuple(t for r in results for t in r.history_s)
+    return OptimizationResult(best.ratios, best.duration_s, branch, evaluate.evaluations, history)
+
+
+def optimize_exact_branches(
+    evaluate: Evaluator,
+    branches: Sequence[Branch],
+    starts: FloatArray,
+    max_iterations: int = 100,
+    on_iteration: IterationCallback | None = None,
+    prune_after: int | None = None,
+) -> list[OptimizationResult]:
+    """One SLP search per (branch, start) pair: ``branches[i]`` from ratios ``starts[i]``
+    (k, n-1), all searches advancing in lockstep so that each iteration is one batched path
+    evaluation. Returns one result per pair (duration inf where a start is infeasible).
+
+    ``prune_after``: after that many iterations, searches more than :data:`PRUNE_MARGIN`
+    slower than the best stop where they are.
+
+    ``on_iteration`` is called once per search and iteration with the best duration so far (s).
+    """
+    t0 = evaluate(starts, branches, paired=True).min_duration()
+    n_int = starts.shape[1]
+    spacing = min(COLOR_SPACING, n_int)
+    colour = np.arange(n_int) % spacing
+    directions = (colour[None, :] == np.arange(spacing)[:, None]).astype(float) * FD_STEP
+    offsets = None if spacing == n_int else np.arange(-(spacing // 2), spacing // 2 + 1)
+    span_interval = evaluate.span_interval(starts[0])
+
+    def points(ys: list[FloatArray], which: list[int]) -> list[_Point]:
+        batch = np.vstack([np.vstack([y, y + directions]) for y in ys])
+        rows_branches = [branches[i] for i in which for _ in range(spacing + 1)]
+        log_d, need, span, scales = _rows(evaluate, rows_branches, batch)
+        out = []
+        for j, y in enumerate(ys):
+            ld = log_d[j * (spacing + 1) : (j + 1) * (spacing + 1)]
+            with np.errstate(invalid="ignore"):
+                grad = np.nan_to_num((ld[1:] - ld[0]) / FD_STEP, posinf=0.0, neginf=0.0)
+            out.append(_Point(y, float(need[j * (spacing + 1)]), ld[0], grad, span, scales))
+        return out
+
+    live = [i for i in range(len(branches)) if np.isfinite(t0[i]) and t0[i] < _BIG_S]
+    state: dict[int, _Search] = {}
+    if live:
+        firsts = points([np.log(starts[i] * t0[i]) for i in live], live)
+        state = {i: _Search(p) for i, p in zip(live, firsts, strict=True)}
+    row_interval = span_interval[firsts[0].row_span] if live else np.zeros(0, dtype=int)
+    best_so_far = min((p.cur.duration_s for p in state.values()), default=np.inf)
+    for iteration in range(max_iterations):
+        if iteration == prune_after:
+            for search in state.values():
+                search.done |= search.cur.duration_s > best_so_far * (1.0 + PRUNE_MARGIN)
+        steps: dict[int, tuple[FloatArray, float]] = {}
+        for i, search in state.items():
+            if search.done:
+                continue
+            step = search.propose(row_interval, colour, offsets, n_int)
+            if step is None:
+                search.done = True
+            else:
+                steps[i] = step
+        if not steps:
+            break
+        which = list(steps)
+        trials = points([steps[i][0] for i in which], which)
+        for i, trial in zip(which, trials, strict=True):
+            state[i].update(trial, steps[i][1])
+            best_so_far = min(best_so_far, state[i].cur.duration_s)
+            if on_iteration is not None:
+                on_iteration(best_so_far)
+    out = []
+    for i, branch in enumerate(branches):
+        if i not in state:
+            out.append(OptimizationResult(starts[i], np.inf, branch, evaluate.evaluations, ()))
+            continue
+        cur = state[i].cur
+        h = np.exp(cur.y)
+        out.append(OptimizationResult(h / h.sum(), cur.duration_s, branch, evaluate.evaluations,
+                                      tuple(state[i].history)))  # fmt: skip
+    return out
+
+
+class _Search:
+    """The trust-region state of one SLP search (see the module docstring)."""
+
+    def __init__(self, start: _Point) -> None:
+        self.cur = start
+        self.trust, self.stalls, self.done = INITIAL_TRUST, 0, False
+        self.history: list[float] = []
+        self._dy = np.zeros(0)
+
+    def propose(
+        self,
+        row_interval: NDArray[np.int_],
+        colour: NDArray[np.int_],
+        offsets: NDArray[np.int_] | None,
+        n_int: int,
+    ) -> tuple[FloatArray, float] | None:
+        """The next trial log-durations and the gain of T (s) the LP predicts, or None when
+        the search has converged."""
+        cur = self.cur
+        h = np.exp(cur.y)
+        shift = np.log(cur.duration_s / h.sum())  # to the least feasible durations
+        log_d = cur.log_d - shift * cur.row_scale
+        sel = np.flatnonzero(log_d >= np.log(ROW_FLOOR))
+        jac = _jacobian(cur.grad[:, sel], row_interval[sel], colour, offsets, n_int)
+        h_tight = h * cur.duration_s / h.sum()
+        bound = np.full(n_int, self.trust)
+        dy = solve_lp(h_tight, jac, -log_d[sel], -bound, bound)
+        if dy is None:
+            return None
+        predicted = -float(h_tight @ dy)
+        if predicted <= GAIN_TOLERANCE * cur.duration_s:
+            return None
+        self._dy = dy
+        return cur.y + shift + dy, predicted
+
+    def update(self, trial: _Point, predicted: float) -> None:
+        """Accept or reject a trial; adapt the trust radius; decide whether to stop."""
+        gain = self.cur.duration_s - trial.duration_s
+        if gain > 0.0:
+            self.cur = trial
+            if gain > 0.5 * predicted and np.max(np.abs(self._dy)) > 0.9 * self.trust:
+                self.trust *= 2.0
+            elif gain < 0.25 * predicted:
+                self.trust *= 0.5
+            self.stalls = self.stalls + 1 if gain < STALL_GAIN * trial.duration_s else 0
+        else:
+            self.trust *= 0.25
+        self.history.append(self.cur.duration_s)
+        if self.trust < MIN_TRUST or self.stalls >= STALLS:
+            self.done = True
+
+
+def _jacobian(
+    grad: FloatArray,
+    row_interval: NDArray[np.int_],
+    colour: NDArray[np.int_],
+    offsets: NDArray[np.int_] | None,
+    n_int: int,
+) -> FloatArray:
+    """Dense (R, n-1) Jacobian of the rows from colour-direction differences (colors, R):
+    row r gets, for every interval within ``offsets`` of its own, its colour's difference."""
+    rows = grad.shape[1]
+    jac = np.zeros((rows, n_int))
+    if offsets is None:  # every interval its own direction
+        jac[:, :] = grad[colour, :].T
+        return jac
+    cols = row_interval[:, None] + offsets[None, :]
+    ok = (cols >= 0) & (cols < n_int)
+    r_idx = np.broadcast_to(np.arange(rows)[:, None], cols.shape)[ok]
+    c_idx = cols[ok]
+    jac[r_idx, c_idx] = grad[colour[c_idx], r_idx]
+    return jac
 
 
 @dataclass(frozen=True)
@@ -242,12 +456,30 @@ class GeneticSettings:
 
 
 def ga_fitness(
-    evaluate: Evaluator, branch: Branch, intervals_s: FloatArray, penalty_s: float
+    evaluate: Evaluator,
+    branch: Branch,
+    intervals_s: FloatArray,
+    penalty_s: float,
+    known: dict[bytes, bool] | None = None,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Paper eq. 26 for a population (P, n-1) of intervals: (fitness (P,) s, feasible (P,))."""
+    """Paper eq. 26 for a population (P, n-1) of intervals: (fitness (P,) s, feasible (P,)).
+
+    Identical individuals are evaluated once; ``known`` (interval bytes -> feasible) holds the
+    verdicts of earlier generations (tournament winners that skip crossover and mutation are
+    copies) and is updated with this one's.
+    """
     total = intervals_s.sum(axis=1)
-    ur = evaluate(intervals_s / total[:, None], [branch])
-    feasible = ur.min_duration() <= total
+    uniq, inverse = np.unique(intervals_s, axis=0, return_inverse=True)
+    keys = [row.tobytes() for row in uniq]
+    cache = {} if known is None else known
+    new = [i for i, key in enumerate(keys) if key not in cache]
+    if new:
+        fresh = uniq[new]
+        sums = fresh.sum(axis=1)
+        ok = evaluate(fresh / sums[:, None], [branch]).min_duration() <= sums
+        for i, verdict in zip(new, ok, strict=True):
+            cache[keys[i]] = bool(verdict)
+    feasible = np.array([cache[key] for key in keys], dtype=bool)[inverse.reshape(-1)]
     return total + penalty_s * (~feasible), feasible
 
 
@@ -264,7 +496,8 @@ def optimize_ga(
     rng = np.random.default_rng(seed)
     lo, hi = settings.interval_bounds_s
     pop = rng.uniform(lo, hi, size=(settings.population, n_intervals))
-    fit, feas = ga_fitness(evaluate, branch, pop, settings.penalty_s)
+    known: dict[bytes, bool] = {}
+    fit, feas = ga_fitness(evaluate, branch, pop, settings.penalty_s, known)
     history = []
     for gen in range(settings.generations):
         # tournament selection
@@ -285,7 +518,9 @@ def optimize_ga(
         mutate = rng.random(children.shape) < settings.mutation_probability
         children = np.where(mutate, rng.uniform(lo, hi, size=children.shape), children)
         children = np.clip(children, lo, hi)
-        child_fit, child_feas = ga_fitness(evaluate, branch, children, settings.penalty_s)
+        if len(known) > 4 * settings.population:  # keep the last generations' verdicts only
+            known = dict(list(known.items())[-2 * settings.population :])
+        child_fit, child_feas = ga_fitness(evaluate, branch, children, settings.penalty_s, known)
         # elitism: the best individual so far replaces the worst child
         elite = int(np.argmin(fit))
         worst = int(np.argmax(child_fit))
