@@ -36,6 +36,7 @@ POWERS: dict[str, int] = {
     "joint_acceleration": 2,
     "cartesian_jerk": 3,
     "joint_jerk": 3,
+    "collision": 0,  # planner.collision: the worst pair's clearance / its certified distance
 }
 #: Constraints that only exist when the limits set them.
 OPTIONAL: tuple[str, ...] = ("cartesian_jerk", "joint_jerk")

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from .bounds import MAX_DURATION_S, check_samples
 from .certify import CHUNK_SAMPLES, Certificate, certify_path
+from .collision import Clearance, CollisionModel, certify_clearance
 from .controllers import get_generation
 from .errors import (
     InfeasibleTrajectoryError,
@@ -140,6 +141,14 @@ def plan(
         check_samples(float(sum(opts.intervals_s)), rate)
     branches = candidate_branches(scenario)
     check_key_poses(scenario.robot, scenario.key_poses, scenario.key_pose_names, branches)
+    collision_model = _collision_model(scenario)
+    if collision_model is not None:  # a key pose inside an obstacle is bad input (exit 2)
+        from .avoid import clear_branches
+
+        branches = clear_branches(
+            scenario.key_poses, scenario.key_pose_names, collision_model, branches,
+            scenario.source,
+        )  # fmt: skip
     smooth = opts.optimizer == "smooth" and opts.intervals_s is None
     # the smooth optimizer starts from the exact cubic optimum (jerk left to the smooth stage)
     problem = (
@@ -264,7 +273,7 @@ def plan(
         history = sm.history_s
     if opts.intervals_s is None:  # the optimized duration: refuse before sampling it
         check_samples(duration, rate)
-    return _certify(
+    result = _certify(
         scenario,
         opts,
         problem,
@@ -277,6 +286,153 @@ def plan(
         history,
         t_start,
         spline,
+    )
+    if collision_model is None:
+        return result
+    return _clear_of_collisions(
+        scenario, opts, collision_model, result, evaluate, period, rate, history, t_start
+    )
+
+
+def _collision_model(scenario: Scenario) -> CollisionModel | None:
+    """The scenario's collision world compiled for its arm, or None without a world."""
+    if scenario.world is None:
+        return None
+    return CollisionModel(scenario.world, scenario.robot)
+
+
+#: Extra knots per interval of the spline that avoidance bends (at least).
+AVOID_EXTRA_KNOTS = 2
+#: Attempts of avoidance, each aiming twice as far above the clearance as the last.
+AVOID_ATTEMPTS = 3
+
+
+def _clear_of_collisions(
+    scenario: Scenario,
+    opts: PlanOptions,
+    model: CollisionModel,
+    result: PlanResult,
+    evaluate: Evaluator,
+    period: float,
+    rate: float,
+    history: tuple[float, ...],
+    t_start: float,
+) -> PlanResult:
+    """Certify ``result`` against the world; when it collides, bend it around the obstacles
+    (:func:`planner.avoid.clear_spline`), time-scale and certify again.
+
+    Raises:
+        CollisionUnavoidable: no attempt gives a certified collision-free plan (or given
+            intervals collide: they are judged as given).
+    """
+    from .avoid import TARGET_MARGIN_M, CollisionRows, CollisionUnavoidable, clear_spline
+
+    clearance = _clearance(scenario, model, result)
+    if clearance.ok:
+        return _with_clearance(result, clearance, model, math.nan)
+    if opts.intervals_s is not None:  # given intervals are judged, not changed
+        return _with_clearance(result, clearance, model, math.nan)
+    degree = result.spline_degree
+    extra = max(result.spline_extra_knots, AVOID_EXTRA_KNOTS)
+    problem = _problem(scenario, degree, extra)
+    reference = _problem(scenario)
+    ratios = ratios0 = result.intervals_s / result.total_time_s
+    ctrl0 = result.control_points if extra == result.spline_extra_knots else None
+    avoid_opts = replace(opts, degree=degree, extra_knots=extra)
+    margin = TARGET_MARGIN_M
+    key_times = result.key_times_s  # of the plan whose clearance the failure will name
+    accept = 0.0
+    for _ in range(AVOID_ATTEMPTS):
+        try:
+            found = clear_spline(
+                reference, problem, ratios, result.branch, model,
+                scenario.start_configuration_rad, target_margin_m=margin, ctrl0=ctrl0,
+            )  # fmt: skip
+        except PlannerError:  # the start left the branch's workspace: no further attempt
+            break
+        knots, ctrl, ratios_new = found.knots, found.control_points, ratios
+        smooth_history: tuple[float, ...] = ()
+        if found.min_margin_m >= accept:
+            # then the least duration under every limit, the clearance kept as constraints
+            rows = CollisionRows(
+                model, problem, result.branch, ratios.size, found.q_grid,
+                target_margin_m=margin, accept_margin_m=accept,
+            )  # fmt: skip
+            try:
+                sm = optimize_smooth(
+                    problem, scenario.limits, result.branch, ratios, found.control_points,
+                    (reference, ratios), SmoothSettings(margin=opts.margin),
+                    scenario.start_configuration_rad, extra_rows=rows,
+                )  # fmt: skip
+            except PlannerError:  # its own denser grid refuses the start: keep the bent spline
+                sm = None
+            if sm is not None:
+                evaluate.evaluations += sm.evaluations
+                knots, ctrl, ratios_new = sm.knots, sm.control_points, sm.ratios
+                smooth_history = sm.history_s
+        accept, margin = 0.5 * margin, 2.0 * margin  # the next attempt aims further out
+        try:
+            new = _certify(
+                scenario, avoid_opts, problem, evaluate, result.branch, ratios_new, period,
+                period, rate, history + smooth_history, t_start,
+                (knots[None], ctrl[None], (reference, ratios_new)),
+            )  # fmt: skip
+        except UnreachablePoseError:  # bent out of the branch's workspace between grid points
+            continue
+        ratios, ctrl0 = ratios_new, ctrl  # a valid path: the next attempt starts from it
+        attempt = _clearance(scenario, model, new)
+        if attempt.ok:
+            clearance = attempt
+            # the price of the obstacles: the same stage on the same spline without them
+            free = optimize_smooth(
+                problem, scenario.limits, result.branch, ratios0,
+                fit_control_points(reference, problem, ratios0), (reference, ratios0),
+                SmoothSettings(margin=opts.margin), scenario.start_configuration_rad,
+            )  # fmt: skip
+            evaluate.evaluations += free.evaluations
+            return replace(
+                _with_clearance(new, clearance, model, result.total_time_s),
+                obstacle_free_time_s=free.duration_s,
+            )
+        if attempt.certified_m > clearance.certified_m:  # the failure names the closest try
+            clearance, key_times = attempt, new.key_times_s
+    depth_mm = -clearance.certified_m * 1e3
+    raise CollisionUnavoidable(
+        clearance.certified_pair, clearance.certified_time_s, depth_mm,
+        _segment(scenario, key_times, clearance.certified_time_s),
+        (clearance.certified_m + _pair_clearance(model, clearance.certified_pair)) * 1e3,
+    )  # fmt: skip
+
+
+def _pair_clearance(model: CollisionModel, pair: str) -> float:
+    return float(model.clearance_m[model.pair_names.index(pair)])
+
+
+def _clearance(scenario: Scenario, model: CollisionModel, result: PlanResult) -> Clearance:
+    traj = result.trajectory
+    return certify_clearance(
+        model, traj.t_s, traj.q_rad, traj.qd_rad_s, scenario.limits.joint_acceleration_rad_s2
+    )
+
+
+def _with_clearance(
+    result: PlanResult, clearance: Clearance, model: CollisionModel, colliding_time_s: float
+) -> PlanResult:
+    """``result`` with its collision certificate, the ``collision`` ratio among the reports,
+    and the duration of the colliding plan it replaced (nan: none was replaced)."""
+    key_times = result.key_times_s
+    t = clearance.certified_time_s
+    report = ConstraintReport(
+        "collision", 0, clearance.ratio, t, _segment(result.scenario, key_times, t)
+    )
+    return replace(
+        result,
+        reports=(*result.reports, report),
+        feasible=result.feasible and clearance.ratio <= 1.0 + RATIO_TOLERANCE,
+        collision=clearance,
+        collision_segment=_segment(result.scenario, key_times, clearance.time_s),
+        colliding_time_s=colliding_time_s,
+        collision_world=model.world,
     )
 
 

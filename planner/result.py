@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .collision import Clearance
 from .feasibility import POWERS
+from .geometry import World
 from .ik import Branch
 from .options import PlanOptions, spline_degree, spline_extra_knots
 from .path import PathProblem, problem_for_scenario
@@ -60,6 +62,11 @@ class PlanResult:
     max_joint_jerk_rad_s3: FloatArray | None = None
     max_cartesian_jerk: FloatArray | None = None
     corridor_distance_mm: float = math.nan
+    collision: Clearance | None = None
+    collision_segment: str = ""
+    colliding_time_s: float = math.nan
+    obstacle_free_time_s: float = math.nan
+    collision_world: World | None = None
 
     @property
     def spline_degree(self) -> int:
@@ -155,6 +162,33 @@ class PlanResult:
             "corridor_distance_mm": None
             if math.isnan(self.corridor_distance_mm)
             else self.corridor_distance_mm,
+            **({} if self.collision is None else {"collision": self.collision_summary()}),
+        }
+
+    def collision_summary(self) -> dict[str, Any]:
+        """The collision certificate in the summary (mm, s; only with a world)."""
+        c = self.collision
+        if c is None:
+            return {}
+        return {
+            "min_distance_mm": c.min_distance_m * 1e3,
+            "pair": c.pair,
+            "time_s": c.time_s,
+            "segment": self.collision_segment,
+            "certified_margin_mm": c.certified_m * 1e3,
+            "certified_pair": c.certified_pair,
+            "certified": c.ok,
+            "pairs": c.pairs,
+            "samples": c.samples,
+            "colliding_plan_time_s": None
+            if math.isnan(self.colliding_time_s)
+            else self.colliding_time_s,
+            "avoidance_cost_s": None
+            if math.isnan(self.colliding_time_s)
+            else self.total_time_s - self.colliding_time_s,
+            "obstacle_free_time_s": None
+            if math.isnan(self.obstacle_free_time_s)
+            else self.obstacle_free_time_s,
         }
 
 

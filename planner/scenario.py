@@ -25,6 +25,7 @@ from .bounds import MAX_KEY_POSES, MAX_POSITION_MM, MAX_ROTATION_VECTOR_RAD, MAX
 from .calibration import ArmCalibration, CalibrationError, read_calibration
 from .controllers import CONTROL_RATES_HZ, RATES_TEXT
 from .errors import ResourceLimitExceeded, ScenarioError
+from .geometry import World, parse_collision_limits, parse_obstacles, parse_tool_geometry
 from .ik import ALL_BRANCHES, Branch
 from .limits import Limits
 from .orientation import ROTATIONS
@@ -50,13 +51,16 @@ _SCHEMA: dict[str, Any] = {
         "payload_kg": (int, float),
         "payload_cog_mm": list,
         "calibration": str,
+        "tool_geometry": (str, list),
     },
     "path": {"rotation": str, "end_condition": str, "key_pose": list},
     "limits": {
         "joint": {"velocity_deg_s": list, "acceleration_deg_s2": list, "jerk_deg_s3": list},
         "cartesian": {"position_mm": list, "velocity": list, "acceleration": list, "jerk": list},
+        "collision": {"clearance_mm": (int, float), "self_clearance_mm": (int, float)},
     },
     "controller": {"rate_hz": (int, float)},
+    "obstacle": list,
 }
 _KEY_POSE_KEYS = {"pose": list, "name": str}
 
@@ -82,6 +86,8 @@ class Scenario:
         payload_cog_m: its centre of gravity in the flange frame, m, (3,).
         calibration: the arm's calibration (``[robot] calibration`` or ``--calibration``),
             or None for the nominal table.
+        world: the collision world (``[[obstacle]]``, ``[robot] tool_geometry``,
+            ``[limits.collision]``), or None when the scenario declares none.
     """
 
     name: str
@@ -99,6 +105,7 @@ class Scenario:
     payload_kg: float = 0.0
     payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     calibration: ArmCalibration | None = None
+    world: World | None = None
 
     def __post_init__(self) -> None:
         if self.rotation not in ROTATIONS:
@@ -424,6 +431,7 @@ def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
             source=source,
             key="controller.rate_hz",
         )
+    world = _world(data, robot, source)
     return Scenario(
         name=data.get("name", Path(source).stem),
         description=data.get("description", ""),
@@ -440,7 +448,30 @@ def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
         payload_kg=payload_kg,
         payload_cog_m=payload_cog_m,
         calibration=calibration,
+        world=world,
     )
+
+
+def _world(data: dict[str, Any], robot: RobotModel, source: str) -> World | None:
+    """The collision world of a scenario (:mod:`planner.geometry`), or None without one."""
+    robot_t = data.get("robot", {})
+    collision = data.get("limits", {}).get("collision")
+    if "obstacle" not in data and "tool_geometry" not in robot_t and collision is None:
+        return None
+    from .link_capsules import link_capsules
+
+    try:
+        link_capsules(robot.name)
+    except ScenarioError as exc:
+        raise ScenarioError(exc.detail, source=source, key=exc.key) from None
+    obstacles = parse_obstacles(data.get("obstacle", []), source)
+    tool: tuple[tuple[tuple[float, ...], tuple[float, ...], float], ...] = ()
+    tool_source = ""
+    if "tool_geometry" in robot_t:
+        tool, tool_source = parse_tool_geometry(robot_t["tool_geometry"], source)
+    clearance, self_clearance = parse_collision_limits(collision or {}, source)
+    return World(obstacles, clearance, self_clearance, robot.name, tool, tool_source,
+                 robot.tcp_in_flange)  # fmt: skip
 
 
 #: Longest TCP offset from the flange accepted, mm (a UR tool is shorter than 1 m).

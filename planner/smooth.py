@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +50,20 @@ from .smooth_terms import (
 )
 
 FloatArray = NDArray[np.float64]
+
+
+class ExtraRows(Protocol):
+    """Constraints the smooth optimizer keeps besides the limits (see ``extra_rows``)."""
+
+    def accepts(self, q_rad: FloatArray) -> bool:
+        """Whether the dense grid's joints (S, 6) rad satisfy the constraints."""
+        ...
+
+    def rows(self, x: FloatArray, ctrl: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Linearized rows at log-ratios x (n-2,) and control points (n_ctrl, 6): gradients
+        (r, n-2) and (r, n_ctrl * 6) and right-hand side (r,) of ``gx dx + gp dP <= b``."""
+        ...
+
 
 #: Bound on |log(interval_i / interval_0)|, as in the ratio-only search.
 LOG_RATIO_BOUND = 4.0
@@ -126,6 +141,7 @@ def optimize_smooth(
     settings: SmoothSettings,
     q_reference: FloatArray | None = None,
     on_iteration: Callable[[float], None] | None = None,
+    extra_rows: ExtraRows | None = None,
 ) -> SmoothResult:
     """Least-duration spline for one branch (see module docstring).
 
@@ -139,6 +155,9 @@ def optimize_smooth(
         settings: options.
         q_reference: (6,) joints the start must match (2 pi offsets), or None.
         on_iteration: called after every iteration with the best duration so far, seconds.
+        extra_rows: more constraints (e.g. :class:`planner.avoid.CollisionRows`): a trial
+            point whose dense joint samples they refuse is rejected, and their linearized
+            rows join every LP step.
     """
     problem = replace(problem, with_jerk=True)
     n_int = ratios0.size
@@ -192,6 +211,8 @@ def optimize_smooth(
             per_kind.append(d / (CORRIDOR_SLACK * settings.corridor_m))
             if dist > CORRIDOR_SLACK * settings.corridor_m:
                 t_need = math.inf
+        if extra_rows is not None and math.isfinite(t_need) and not extra_rows.accepts(s.q[0]):
+            t_need = math.inf
         return t_need, s.q[0], dist, per_kind
 
     t_cur, q_dense, dist_cur, per_kind = dense(x, ctrl)
@@ -224,6 +245,7 @@ def optimize_smooth(
             ref_pts,
             settings,
             trust,
+            extra_rows,
         )
         evaluations += 1
         if step is None:
@@ -287,6 +309,7 @@ def _lp_step(
     ref_pts: FloatArray | None,
     settings: SmoothSettings,
     trust: float,
+    extra_rows: ExtraRows | None = None,
 ) -> tuple[FloatArray, FloatArray, float] | None:
     """One trust-region linear-programming step on the selected rows.
 
@@ -341,6 +364,10 @@ def _lp_step(
     gp = dw.reshape(rk.size, -1) * scale[:, None]
     a_ub = np.hstack([gx, gp, -gp, -power[:, None]])
     b_ub = 1.0 - w[0] * scale
+    if extra_rows is not None:  # rows gx dx + gp dP <= b of another constraint set
+        egx, egp, eb = extra_rows.rows(x0, ctrl0)
+        a_ub = np.vstack([a_ub, np.hstack([egx, egp, -egp, np.zeros((eb.size, 1))])])
+        b_ub = np.concatenate([b_ub, eb])
     knots, key_u, _ = problem.knots_and_keys(ratios_from_log(xs))
     a_mat, rhs = problem.interpolation_system(knots, key_u)
     norm = np.linalg.norm(a_mat[0], axis=-1)[None, :, None]

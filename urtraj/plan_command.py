@@ -154,3 +154,32 @@ def _print(result: PlanResult) -> None:
             + ("" if s["corridor_mm"] is None else f" (corridor {s['corridor_mm']:g} mm)")
         )
     )
+    if "collision" in s:
+        print("  " + collision_line(s))
+
+
+def collision_line(s: dict) -> str:  # type: ignore[type-arg]
+    """``collision: min 16.0 mm (wrist_2 / camera housing) at t = 0.752 s (P1-P2), certified
+    between samples; avoided: T 6.392 s vs 7.784 s (-1.392 s) for the colliding plan``."""
+    c = s["collision"]
+    line = (
+        f"collision: min {c['min_distance_mm']:.1f} mm ({c['pair']}) at t = {c['time_s']:.3f} s "
+        f"({c['segment']}), {c['pairs']} pairs x {c['samples']} samples, "
+        + ("certified between samples" if c["certified"] else
+           f"NOT certified ({c['certified_pair']} {-c['certified_margin_mm']:.1f} mm inside "
+           "its clearance)")
+    )  # fmt: skip
+    if c["colliding_plan_time_s"] is not None:
+        cost = c["avoidance_cost_s"]
+        line += (
+            f"; avoided: T = {s['total_time_s']:.3f} s against {c['colliding_plan_time_s']:.3f} s "
+            f"for the colliding plan through the same key poses ({cost:+.3f} s, "
+            f"{100.0 * cost / c['colliding_plan_time_s']:+.1f} %)"
+        )
+    if c.get("obstacle_free_time_s") is not None:
+        free = c["obstacle_free_time_s"]
+        line += (
+            f"; the same spline and optimizer without the obstacles: {free:.3f} s (obstacles "
+            f"cost {s['total_time_s'] - free:+.3f} s)"
+        )
+    return line
