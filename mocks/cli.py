@@ -27,8 +27,12 @@ import signal
 import sys
 from pathlib import Path
 
+import numpy as np
+from numpy.typing import NDArray
+
 from drivers.wire.mcap_records import RecordingWriteError
 from planner.calibration import ArmCalibration, CalibrationError, read_calibration
+from planner.collision import CollisionModel
 from planner.controllers import CONTROLLERS, DEFAULT_CONTROLLER, ControllerGeneration
 from planner.robot import ROBOTS, RobotModel
 
@@ -94,6 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="the dashboard's program directory: 'load X' finds X here (a .script, or a .urp "
         "with its PolyScope-generated .script beside it); without it nothing can be loaded",
     )  # fmt: skip
+    parser.add_argument(
+        "--world", type=Path, default=None, metavar="SCENARIO.toml",
+        help="the cell: a scenario's [[obstacle]] tables, tool geometry and clearances; a "
+        "target that brings the arm into an obstacle raises a protective stop (an event); "
+        "the arm starts at the scenario's start_configuration_deg, if it has one",
+    )  # fmt: skip
     parser.add_argument("-v", "--verbose", action="store_true", help="log events to stderr")
     return parser
 
@@ -126,12 +136,46 @@ async def _serve(
     return code
 
 
+def _world(path: Path, robot: RobotModel) -> tuple[CollisionModel, NDArray[np.float64] | None]:
+    """The cell of ``--world`` (a scenario file) for the mock's arm, and the scenario's start
+    configuration (rad, (6,); where the arm waits), or None.
+
+    Raises:
+        MockError: unreadable or invalid, no obstacles, or for another arm.
+    """
+    from planner.collision import CollisionModel
+    from planner.errors import PlannerError
+    from planner.scenario import load_scenario
+
+    try:
+        scenario = load_scenario(str(path))
+    except PlannerError as exc:
+        raise MockError(f"--world: {exc}") from None
+    world = scenario.world
+    if world is None or not world.obstacles:
+        raise MockError(f"--world {path}: the scenario has no [[obstacle]] tables")
+    if scenario.robot.name != robot.name:
+        raise MockError(f"--world {path}: a cell for a {scenario.robot.name}, the mock's arm is "
+                        f"a {robot.name}")  # fmt: skip
+    model = CollisionModel(world, robot.with_tcp(scenario.robot.tcp_in_flange_m_rad))
+    start = scenario.start_configuration_rad
+    if start is not None and model.contact(start) is not None:
+        pair, d = model.contact(start)  # type: ignore[misc]
+        raise MockError(f"--world {path}: the start configuration is in collision ({pair} "
+                        f"penetrates {-d * 1e3:.1f} mm)")  # fmt: skip
+    return model, start
+
+
 async def _serve_with(
     args: argparse.Namespace, spec: ControllerGeneration, journal: MockJournal,
     calibration: ArmCalibration | None, robot: RobotModel,
 ) -> int:  # fmt: skip
     """Serve until asked to stop; finalizes ``journal`` (the recording) on the way out."""
     runtime = MockRuntime(spec, journal, calibration, robot, args.programs)
+    if getattr(args, "world_model", None) is not None:
+        runtime.controller.world, start = args.world_model
+        if start is not None:
+            runtime.controller.place_at(start)
     if args.save_programs is not None:
         args.save_programs.mkdir(parents=True, exist_ok=True)
         runtime.save_programs_dir = args.save_programs
@@ -284,6 +328,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.programs is not None and not args.programs.is_dir():
             raise MockError(f"--programs {args.programs}: not a directory")
         robot, calibration = _arm(args)
+        arm = robot if calibration is None else calibration.apply(robot)
+        args.world_model = None if args.world is None else _world(args.world, arm)
     except MockError as exc:
         print(f"urtraj mock: {exc}", file=sys.stderr)
         return EXIT_USAGE

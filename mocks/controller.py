@@ -31,6 +31,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from drivers.wire.rtde_fields import INPUT_FIELDS
+from planner.collision import CollisionModel
 from planner.controllers import ControllerGeneration
 from planner.errors import PlannerError
 from planner.ik import ik_nearest
@@ -181,6 +182,9 @@ class Controller:
         self.target_elbow_speed: FloatArray = np.zeros(3)
         self.motion: Motion | None = None
         self.safety = MotionSafety(self.robot)
+        self.world: CollisionModel | None = None
+        """The cell (``urtraj mock --world``): a target that brings a capsule of the arm into
+        an obstacle protective-stops, as a real cell's safety planes do."""
         self.robot_mode = RobotMode.RUNNING
         self.safety_mode = SafetyMode.NORMAL
         self.runtime_state = RuntimeState.STOPPED
@@ -482,8 +486,14 @@ class Controller:
                     q_new, q_prev, qd_prev, self.dt_s,
                     servoing=isinstance(self.motion, ServoTarget),
                 )  # fmt: skip
+                contact = None if violation is not None else self._contact(q_new, q_prev)
                 if violation is not None:
                     self.protective_stop(f"Invalid setpoints: {violation.describe()}")
+                    q_new = q_prev
+                elif contact is not None:
+                    pair, distance = contact
+                    self.protective_stop(f"collision with the cell: {pair} penetrates "
+                                         f"{-distance * 1e3:.1f} mm")  # fmt: skip
                     q_new = q_prev
                 elif self.motion.finished:
                     self.motion = None
@@ -494,6 +504,26 @@ class Controller:
         self.target_qdd = (self.target_qd - qd_prev) / self.dt_s
         self.still_ticks = 0 if np.any(self.target_qd) else self.still_ticks + 1
         self._publish()
+
+    def place_at(self, q_rad: FloatArray) -> None:
+        """Stand the arm still at joints (6,) rad (before anything runs: ``--world``'s start
+        configuration, where the cell's arm waits)."""
+        self.target_q = np.array(q_rad, dtype=float)
+        self.actual_q = self.target_q.copy()
+        self.target_qd = np.zeros(6)
+        self.actual_qd = np.zeros(6)
+        self._target_flange, self.target_tcp_pose, self.target_elbow = arm_pose(
+            self.robot, self.target_q
+        )
+        self._actual_rotation = self._target_flange[:3, :3]
+        self.tcp_pose = self.target_tcp_pose
+        self._publish()
+
+    def _contact(self, q_new: FloatArray, q_prev: FloatArray) -> tuple[str, float] | None:
+        """The world's deepest contact at a new target (None: no world, unmoved, or clear)."""
+        if self.world is None or np.array_equal(q_new, q_prev):
+            return None
+        return self.world.contact(np.asarray(q_new, dtype=float))
 
     def _publish(self) -> None:
         """Refresh the kinematic and status fields of :attr:`values`."""

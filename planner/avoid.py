@@ -406,10 +406,11 @@ class CollisionRows:
         g_ctrl = (basis[:, :, None] * g_pose[:, None, :]).reshape(rows_s.size, nc)
         d0 = pd.distance_m[rows_s, rows_p]
         gx = np.zeros((rows_s.size, nf))
+        samples, at = np.unique(rows_s, return_inverse=True)
         for i in range(nf):
-            qi = q[i + 1]
+            qi = q[i + 1, samples]
             if np.all(np.isfinite(qi)):
-                di = self.model.distances(qi[rows_s]).distance_m[np.arange(rows_s.size), rows_p]
+                di = self.model.distances(qi).distance_m[at, rows_p]
                 gx[:, i] = (di - d0) / RATIO_STEP
         # d + gx dx + g_ctrl dP >= need   <=>   -gx dx - g_ctrl dP <= d - need
         return -gx, -g_ctrl, d0 - self.need[rows_s, rows_p]

@@ -13,7 +13,9 @@ the worst sample of the first failing check:
   smooth trajectory they are averages of ``qd`` and ``qdd`` (never above their maxima), so a
   file whose velocity columns disagree with its positions is refused too;
 * that the trajectory ends at rest (:func:`check_ends_at_rest`): a controller holds the last
-  setpoint, so a trajectory cut while moving would stop the arm dead in one period.
+  setpoint, so a trajectory cut while moving would stop the arm dead in one period;
+* with a collision world (:attr:`JointLimits.collision`, from the sidecar), the clearance at
+  every sample and between samples (:func:`planner.collision.check_clearance`).
 
 The limits themselves never exceed the robot model's maxima (:meth:`JointLimits.for_robot`
 refuses them, :class:`planner.errors.JointMaximumExceeded`).
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +35,9 @@ from .errors import InfeasibleTrajectoryError
 from .limits import Limits
 from .robot import RobotModel
 from .trajectory import Trajectory
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from .collision import CollisionModel
 
 FloatArray = NDArray[np.float64]
 
@@ -123,6 +129,9 @@ class JointLimits:
         velocity_rad_s: (6,) rad/s. acceleration_rad_s2: (6,) rad/s^2.
         position_min_rad, position_max_rad: (6,) rad, the robot's joint range.
         source: where they came from (``"sidecar"`` or ``"ur5 robot"``), shown in messages.
+        collision: the cell's collision world compiled for the arm (the sidecar's), or None:
+            every sample and every period between samples keeps its clearance
+            (:func:`planner.collision.check_clearance`).
     """
 
     velocity_rad_s: FloatArray
@@ -130,6 +139,7 @@ class JointLimits:
     position_min_rad: FloatArray
     position_max_rad: FloatArray
     source: str
+    collision: CollisionModel | None = None
 
     def __post_init__(self) -> None:
         for name in ("velocity_rad_s", "acceleration_rad_s2", "position_min_rad",
@@ -242,3 +252,8 @@ def check_trajectory(
                                      time_s=float(traj.t_s[k + shift]), unit=unit,
                                      source=limits.source)  # fmt: skip
     check_ends_at_rest(traj, limits)
+    if limits.collision is not None:
+        from .collision import check_clearance
+
+        check_clearance(limits.collision, traj.t_s, traj.q_rad, traj.qd_rad_s,
+                        limits.acceleration_rad_s2)  # fmt: skip

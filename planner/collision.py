@@ -30,12 +30,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .distance import (
+    box_value,
     capsule_box,
     capsule_capsule,
     capsule_cylinder,
     capsule_halfspace,
     capsule_sphere,
+    cylinder_value,
 )
+from .errors import InfeasibleTrajectoryError
 from .geometry import World
 from .kinematics import frame_chain
 from .robot import RobotModel
@@ -43,9 +46,15 @@ from .robot import RobotModel
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int_]
 
-CULL_DISTANCE_M = 0.15
+CULL_DISTANCE_M = 0.08
 """Broad phase: a pair whose bounding-sphere lower bound exceeds its clearance by more than
-this is not evaluated exactly (its bound stands in, and it cannot bind)."""
+this is not evaluated exactly (its bound stands in, and it cannot bind). Above the farthest
+avoidance target plus its active band (:mod:`planner.avoid`), so every linearized row is exact."""
+
+
+CONTACT_PIECES = 16
+"""The mock's contact check bounds every capsule segment in this many pieces, each by the
+body's signed distance at its midpoint minus its half length (exact only when one is <= 0)."""
 
 
 @dataclass(frozen=True)
@@ -109,6 +118,17 @@ class CollisionModel:
         }
         self.reach_m = self._reach()
         self.pair_reach_m = self._pair_reach()
+        # the mock's per-tick contact check: the broad phase of each shape's obstacle pairs
+        self._contact_groups = {
+            shape: (
+                idx, self.pair_a[idx],
+                np.array([world.obstacles[b].centre for b in self.pair_b[idx]]),
+                np.array([world.obstacles[b].rotation for b in self.pair_b[idx]]),
+                np.array([world.obstacles[b].half for b in self.pair_b[idx]]),
+            )
+            for shape, idx in self._groups.items()
+            if idx.size
+        }  # fmt: skip
 
     @property
     def n_pairs(self) -> int:
@@ -154,8 +174,13 @@ class CollisionModel:
         p1 = np.einsum("nkij,kj->nki", f[..., :3, :3], self.caps.p1) + f[..., :3, 3]
         return p0, p1
 
-    def distances(self, q_rad: FloatArray, *, cull: bool = True) -> PairDistances:
-        """Every pair's distance at joints (N, 6) rad (see :class:`PairDistances`)."""
+    def distances(
+        self, q_rad: FloatArray, *, cull: bool = True, exact_below_m: float | None = None
+    ) -> PairDistances:
+        """Every pair's distance at joints (N, 6) rad (see :class:`PairDistances`).
+
+        ``exact_below_m``: evaluate exactly only the pairs whose broad-phase lower bound is
+        below this distance (m) instead of the clearance plus :data:`CULL_DISTANCE_M`."""
         q = np.asarray(q_rad, dtype=float).reshape(-1, 6)
         frames = frame_chain(self.robot, q)
         p0, p1 = self.capsule_ends(frames)
@@ -180,11 +205,15 @@ class CollisionModel:
                 d, w, g = capsule_halfspace(a0, a1, rad[a], centre, rot[:, :, 2])
                 dist[:, idx], wit[:, idx], nor[:, idx] = d, w, g
                 continue
-            bound_r = np.array([obs[o].bounding_radius_m for o in b])
             seg_half = 0.5 * np.linalg.norm(a1 - a0, axis=-1)
             gap = mid - centre
-            lower = np.linalg.norm(gap, axis=-1) - seg_half - rad[a] - bound_r
-            exact = (lower < self.clearance_m[idx] + CULL_DISTANCE_M) | (not cull)
+            # a signed distance is 1-Lipschitz: along the segment it is at least its value at
+            # the midpoint minus the half length (a tight bound, one evaluation)
+            lower = _midpoint_value(shape, mid, centre, rot, half) - seg_half - rad[a]
+            threshold = (
+                self.clearance_m[idx] + CULL_DISTANCE_M if exact_below_m is None else exact_below_m
+            )
+            exact = (lower < threshold) | (not cull)
             d = lower.copy()
             w = mid.copy()
             g = gap / np.maximum(np.linalg.norm(gap, axis=-1, keepdims=True), 1e-15)
@@ -211,6 +240,34 @@ class CollisionModel:
             d, wa, wb, g = capsule_capsule(p0[:, a], p1[:, a], rad[a], p0[:, b], p1[:, b], rad[b])
             dist[:, sp], wit[:, sp], nor[:, sp], other[:, sp] = d, wa, g, wb
         return PairDistances(dist, wit, nor, other, frames)
+
+    def contact(self, q_rad: FloatArray) -> tuple[str, float] | None:
+        """The deepest obstacle contact (pair name, distance m <= 0) of one configuration
+        (6,) rad, or None when no capsule touches an obstacle (the mock's safety check)."""
+        q = np.asarray(q_rad, dtype=float)[None]
+        p0, p1 = self.capsule_ends(frame_chain(self.robot, q))
+        for shape, (_pairs, a, centre, rot, half) in self._contact_groups.items():
+            e0, e1 = p0[:, a], p1[:, a]
+            if shape == "plane":
+                s0 = np.sum((e0 - centre) * rot[:, :, 2], axis=-1)
+                s1 = np.sum((e1 - centre) * rot[:, :, 2], axis=-1)
+                lower = np.minimum(s0, s1) - self.caps.radius[a]
+            else:  # CONTACT_PIECES pieces of every segment, each bounded at its midpoint
+                f = (np.arange(CONTACT_PIECES) + 0.5) / CONTACT_PIECES
+                mid = e0[..., None, :] + f[:, None] * (e1 - e0)[..., None, :]  # (1, G, k, 3)
+                value = _midpoint_value(shape, mid[0].swapaxes(0, 1), centre, rot, half)  # (k, G)
+                seg = 0.5 * np.linalg.norm(e1 - e0, axis=-1)[0] / CONTACT_PIECES
+                lower = np.min(value, axis=0) - seg - self.caps.radius[a]
+            if np.any(lower <= 0.0):
+                break
+        else:
+            return None  # the broad phase alone: nothing touches (the common case)
+        d = self.distances(q, exact_below_m=0.0).distance_m[0]
+        d = np.where(self.is_self, np.inf, d)
+        p = int(np.argmin(d))
+        if d[p] > 0.0:
+            return None
+        return self.pair_names[p], float(d[p])
 
     def gradient(self, pd: PairDistances, samples: IntArray, pairs: IntArray) -> FloatArray:
         """d distance / d q (R, 6) of rows (sample, pair): ``n . dp/dq`` of the witness on the
@@ -247,6 +304,19 @@ class CollisionModel:
         bar = 0.5 * (aq[:-1] + aq[1:] + accel_rad_s2 * np.asarray(dt_s)[:, None])  # (N-1, 6)
         out: FloatArray = bar @ self.pair_reach_m.T
         return out
+
+
+def _midpoint_value(
+    shape: str, points: FloatArray, centre: FloatArray, rot: FloatArray, half: FloatArray
+) -> FloatArray:
+    """Signed distance (N, G) of points (N, G, 3) to G bodies of one shape (not planes)."""
+    if shape == "sphere":
+        out: FloatArray = np.linalg.norm(points - centre, axis=-1) - half[:, 0]
+        return out
+    local = np.einsum("gji,ngj->ngi", rot, points - centre)
+    if shape == "box":
+        return box_value(local, half)
+    return cylinder_value(local, half[:, 0], half[:, 2])
 
 
 @dataclass(frozen=True)
@@ -335,3 +405,36 @@ def certify_clearance(
         n,
         n * model.n_pairs,
     )
+
+
+class ClearanceViolated(InfeasibleTrajectoryError):
+    """A trajectory comes closer to an obstacle (or the arm to itself) than its clearance,
+    at a sample or between samples (the delivery re-check: exit 3).
+
+    Attributes:
+        pair: the pair. time_s: when. distance_m: the certified lower bound there, m.
+        clearance_m: the pair's clearance, m.
+    """
+
+    def __init__(self, pair: str, time_s: float, distance_m: float, clearance_m: float) -> None:
+        self.pair, self.distance_m, self.clearance_m = pair, distance_m, clearance_m
+        super().__init__(
+            f"{pair} comes within {distance_m * 1e3:.1f} mm at t = {time_s:.3f} s (sampled or "
+            f"between samples), the clearance is {clearance_m * 1e3:g} mm; skipping this check "
+            "takes force=True (--force)",
+            constraint="collision",
+            time_s=time_s,
+        )
+
+
+def check_clearance(
+    model: CollisionModel, t_s: FloatArray, q_rad: FloatArray, qd_rad_s: FloatArray,
+    accel_rad_s2: FloatArray,
+) -> Clearance:  # fmt: skip
+    """:func:`certify_clearance`, raising :class:`ClearanceViolated` when it fails."""
+    c = certify_clearance(model, t_s, q_rad, qd_rad_s, accel_rad_s2)
+    if not c.ok:
+        clearance = float(model.clearance_m[model.pair_names.index(c.certified_pair)])
+        raise ClearanceViolated(c.certified_pair, c.certified_time_s, c.certified_m + clearance,
+                                clearance)  # fmt: skip
+    return c

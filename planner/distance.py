@@ -4,8 +4,9 @@ A capsule is a segment ``p0 -> p1`` (metres) swollen by a radius; its signed dis
 convex body is ``min_t sd(p0 + t (p1 - p0)) - radius`` over ``t in [0, 1]``, with ``sd`` the
 body's signed distance function (negative inside: minus the penetration depth). ``sd`` of a
 convex body is convex, so along the segment it is unimodal and a golden-section search finds
-the minimum (:data:`GOLDEN_ITERATIONS` steps shrink the bracket below ``1e-10`` of the
-segment, i.e. under a nanometre for a 1 m segment); spheres, half-spaces and
+the minimum (:data:`GOLDEN_ITERATIONS` steps shrink the bracket below ``1e-9`` of the
+segment, a nanometre for a 1 m segment; the search runs in the body's frame, where the
+segment stays a segment); spheres, half-spaces and
 capsule-capsule pairs are closed form.
 
 Every function returns ``(distance (...), witness (..., 3), normal (..., 3))``: the signed
@@ -22,8 +23,8 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-GOLDEN_ITERATIONS = 48
-"""Golden-section steps along a segment: bracket 0.618**48 ~ 1e-10 of its length."""
+GOLDEN_ITERATIONS = 44
+"""Golden-section steps along a segment: bracket 0.618**44 ~ 6e-10 of its length."""
 _INV_PHI = (np.sqrt(5.0) - 1.0) / 2.0
 
 
@@ -100,20 +101,35 @@ def sd_cylinder(
     return out_len + inside, grad
 
 
-def _golden_min(
-    p0: FloatArray, p1: FloatArray, sd: object
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """min over t of the convex ``sd(points (..., m, 3)) -> (values (..., m), gradients
-    (..., m, 3))`` along p0 -> p1 (..., 3)."""
-    fn = sd  # a callable; typed loosely so each body passes its own parameters
-    d = p1 - p0
-    lo = np.zeros(p0.shape[:-1])
-    hi = np.ones(p0.shape[:-1])
+def box_value(local: FloatArray, half: FloatArray) -> FloatArray:
+    """Signed distance of points in the box frame (value only: the search's inner loop)."""
+    q = np.abs(local) - half
+    out: FloatArray = _norm(np.maximum(q, 0.0)) + np.minimum(np.max(q, axis=-1), 0.0)
+    return out
+
+
+def cylinder_value(local: FloatArray, radius: FloatArray, half_length: FloatArray) -> FloatArray:
+    """Signed distance of points in the cylinder frame (value only)."""
+    qr = np.hypot(local[..., 0], local[..., 1]) - radius
+    qz = np.abs(local[..., 2]) - half_length
+    out: FloatArray = np.hypot(np.maximum(qr, 0.0), np.maximum(qz, 0.0)) + np.minimum(
+        np.maximum(qr, qz), 0.0
+    )
+    return out
+
+
+def _golden_min(l0: FloatArray, l1: FloatArray, value: object) -> FloatArray:
+    """The t (...) in [0, 1] minimising the convex ``value(points (..., 3)) -> (...)`` along
+    l0 -> l1 (..., 3): golden section, then the better of the bracket and the two ends."""
+    fn = value  # a callable; typed loosely so each body passes its own parameters
+    d = l1 - l0
+    lo = np.zeros(l0.shape[:-1])
+    hi = np.ones(l0.shape[:-1])
     a = hi - _INV_PHI * (hi - lo)
     b = lo + _INV_PHI * (hi - lo)
 
-    def at(t: FloatArray) -> FloatArray:  # the body sees points (..., 1, 3)
-        v: FloatArray = fn((p0 + t[..., None] * d)[..., None, :])[0][..., 0]  # type: ignore[operator]
+    def at(t: FloatArray) -> FloatArray:
+        v: FloatArray = fn(l0 + t[..., None] * d)  # type: ignore[operator]
         return v
 
     fa, fb = at(a), at(b)
@@ -131,13 +147,15 @@ def _golden_min(
         )
     # the ends too: a flat or end-attained minimum is exact there
     t_all = np.stack([np.zeros_like(lo), 0.5 * (a + b), np.ones_like(lo)], axis=-1)
-    pts = p0[..., None, :] + t_all[..., None] * d[..., None, :]
-    vals, grads = fn(pts)  # type: ignore[operator]
+    vals = np.stack([at(t_all[..., i]) for i in range(3)], axis=-1)
     k = np.argmin(vals, axis=-1)
-    val = np.take_along_axis(vals, k[..., None], axis=-1)[..., 0]
-    witness = np.take_along_axis(pts, k[..., None, None], axis=-2)[..., 0, :]
-    grad = np.take_along_axis(grads, k[..., None, None], axis=-2)[..., 0, :]
-    return val, witness, grad
+    out: FloatArray = np.take_along_axis(t_all, k[..., None], axis=-1)[..., 0]
+    return out
+
+
+def _to_local(p: FloatArray, centre: FloatArray, rotation: FloatArray) -> FloatArray:
+    out: FloatArray = np.einsum("...ji,...j->...i", rotation, p - centre)
+    return out
 
 
 def capsule_box(
@@ -148,9 +166,11 @@ def capsule_box(
     rotation: FloatArray,
     half: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Capsule vs box (see :func:`sd_box`)."""
-    c, r, h = centre[..., None, :], rotation[..., None, :, :], half[..., None, :]
-    val, w, g = _golden_min(p0, p1, lambda x: sd_box(x, c, r, h))
+    """Capsule vs box (see :func:`sd_box`); the search runs in the box frame."""
+    l0, l1 = _to_local(p0, centre, rotation), _to_local(p1, centre, rotation)
+    t = _golden_min(l0, l1, lambda x: box_value(x, half))
+    w = p0 + t[..., None] * (p1 - p0)
+    val, g = sd_box(w, centre, rotation, half)
     return val - radius, w, g
 
 
@@ -163,10 +183,12 @@ def capsule_cylinder(
     cyl_radius: FloatArray,
     half_length: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Capsule vs solid cylinder (see :func:`sd_cylinder`)."""
-    c, r = centre[..., None, :], rotation[..., None, :, :]
-    cr, hl = np.asarray(cyl_radius)[..., None], np.asarray(half_length)[..., None]
-    val, w, g = _golden_min(p0, p1, lambda x: sd_cylinder(x, c, r, cr, hl))
+    """Capsule vs solid cylinder (see :func:`sd_cylinder`); the search runs in its frame."""
+    l0, l1 = _to_local(p0, centre, rotation), _to_local(p1, centre, rotation)
+    cr, hl = np.asarray(cyl_radius), np.asarray(half_length)
+    t = _golden_min(l0, l1, lambda x: cylinder_value(x, cr, hl))
+    w = p0 + t[..., None] * (p1 - p0)
+    val, g = sd_cylinder(w, centre, rotation, cr, hl)
     return val - radius, w, g
 
 

@@ -26,6 +26,9 @@ The format is a JSON object (units in the key names)::
     payload_cog_m    no        3 numbers, the payload's centre of gravity in the flange frame, m
     calibration_checksum  no   8 hex digits (planner.calibration.ArmCalibration.checksum) of the
                                calibrated table planned for, or null for the nominal table
+    collision        no        planner.geometry.World.to_json(): the cell's obstacles (base
+                               frame, m), clearances (m) and tool capsules; every delivery
+                               re-checks the clearance of every sample and between samples
 
 Checks against the CSV (:meth:`Sidecar.check_describes`): its sample period is
 ``1 / rate_hz`` (within :data:`PERIOD_TOLERANCE_S`), its first row is at t = 0 and its last at
@@ -42,6 +45,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from planner.controllers import CONTROL_RATES_HZ, PERIOD_TOLERANCE_S, RATES_TEXT
 from planner.errors import ScenarioError
 from planner.limits import Limits, LimitsFormatError
@@ -54,6 +59,7 @@ from .errors import UserError
 from .files import write_json
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
+    from planner.geometry import World
     from planner.result import PlanResult
 
 SUFFIX = ".meta.json"
@@ -76,6 +82,7 @@ _SCHEMA: dict[str, tuple[tuple[type, ...], bool]] = {
     "payload_kg": (_NUMBER, False),
     "payload_cog_m": ((list,), False),
     "calibration_checksum": ((str, type(None)), False),
+    "collision": ((dict,), False),
 }
 """key -> (accepted JSON types, required)."""
 
@@ -109,6 +116,7 @@ class Sidecar:
         payload_kg: the payload, kg.
         payload_cog_m: its centre of gravity in the flange frame, m, (3,).
         calibration_checksum: the calibrated table's checksum, or None (nominal table).
+        world: the cell's collision world, or None (none was planned with).
     """
 
     path: Path
@@ -121,6 +129,7 @@ class Sidecar:
     payload_kg: float = 0.0
     payload_cog_m: tuple[float, ...] = (0.0, 0.0, 0.0)
     calibration_checksum: str | None = None
+    world: World | None = None
 
     @property
     def scenario(self) -> str:
@@ -195,6 +204,11 @@ def sidecar_content(result: PlanResult) -> dict[str, Any]:
         "calibration_checksum": None
         if result.scenario.calibration is None
         else result.scenario.calibration.checksum,
+        **(
+            {}
+            if result.collision_world is None
+            else {"collision": result.collision_world.to_json()}
+        ),
     }
 
 
@@ -315,7 +329,36 @@ def parse_sidecar(text: str, *, path: Path | str) -> Sidecar:
     ):
         raise SidecarError(path, f"{checksum!r} is not 8 lower-case hex digits",
                            key="calibration_checksum")  # fmt: skip
-    return Sidecar(Path(path), robot, rate_hz, total, limits, data, tcp, payload, cog, checksum)
+    world = _world(path, data, robot, tcp)
+    return Sidecar(
+        Path(path), robot, rate_hz, total, limits, data, tcp, payload, cog, checksum, world
+    )
+
+
+def _world(path: Path | str, data: dict[str, Any], robot: RobotModel,
+           tcp: tuple[float, ...]) -> World | None:  # fmt: skip
+    """The ``collision`` entry: a world for this sidecar's robot and TCP, or None."""
+    if "collision" not in data:
+        return None
+    from planner.geometry import world_from_json
+    from planner.link_capsules import link_capsules
+
+    try:
+        world = world_from_json(data["collision"])
+        link_capsules(world.robot)
+    except ScenarioError as exc:
+        raise SidecarError(path, exc.detail, key="collision") from None
+    if world.robot != robot.name:
+        raise SidecarError(path, f"the world is for a {world.robot}, the trajectory for a "
+                           f"{robot.name}", key="collision.robot")  # fmt: skip
+    if not np.allclose(world.tcp_in_flange, robot.with_tcp(tcp).tcp_in_flange, atol=1e-9):
+        raise SidecarError(path, "the world's TCP is not the trajectory's tcp_m_rad",
+                           key="collision.tcp_in_flange")  # fmt: skip
+    for key in ("clearance_m", "self_clearance_m"):
+        v = getattr(world, key)
+        if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+            raise SidecarError(path, f"{v!r} m is not in 0 .. 1 m", key=f"collision.{key}")
+    return world
 
 
 def _numbers(

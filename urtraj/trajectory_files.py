@@ -86,6 +86,13 @@ def load_trajectory(path: str | Path, controller: str | None) -> LoadedTrajector
         sidecar.check_describes(traj)
         robot = sidecar.robot
         limits = JointLimits.for_robot(robot, sidecar.limits)
+        if sidecar.world is not None:  # every sample re-checked against the cell too
+            from dataclasses import replace
+
+            from planner.collision import CollisionModel
+
+            arm = robot.with_tcp(sidecar.tcp_m_rad)
+            limits = replace(limits, collision=CollisionModel(sidecar.world, arm))
     else:
         robot = get_generation(controller or DEFAULT_CONTROLLER).default_robot
         limits = JointLimits.for_robot(robot)
