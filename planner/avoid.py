@@ -405,12 +405,10 @@ class CollisionRows:
         basis = qty.basis[0][0][rows_s]
         g_ctrl = (basis[:, :, None] * g_pose[:, None, :]).reshape(rows_s.size, nc)
         d0 = pd.distance_m[rows_s, rows_p]
-        gx = np.zeros((rows_s.size, nf))
-        samples, at = np.unique(rows_s, return_inverse=True)
-        for i in range(nf):
-            qi = q[i + 1, samples]
-            if np.all(np.isfinite(qi)):
-                di = self.model.distances(qi).distance_m[at, rows_p]
-                gx[:, i] = (di - d0) / RATIO_STEP
+        # log ratios: the knots move, so each sample's joints move: dq/dx by forward
+        # differences of the batch, then the same witness gradient (chain rule)
+        dq_dx = (q[1:, rows_s] - q[0, rows_s]) / RATIO_STEP  # (nf, R, 6)
+        gx = np.where(np.isfinite(dq_dx), dq_dx, 0.0)
+        gx = np.einsum("rj,frj->rf", g_q, gx)
         # d + gx dx + g_ctrl dP >= need   <=>   -gx dx - g_ctrl dP <= d - need
         return -gx, -g_ctrl, d0 - self.need[rows_s, rows_p]

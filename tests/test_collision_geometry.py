@@ -274,3 +274,74 @@ def test_stl_reader_and_enclosures(tmp_path: Path) -> None:
     assert np.all(np.abs(local) <= half + 1e-12)
     a, b, r = enclosing_capsule(va)
     assert np.all(_segment_distance(va, a, b) <= r)
+
+
+def test_self_pair_bound_covers_the_relative_motion() -> None:
+    """A self pair's distance changes at most at the pair's bound: the relative speed of the
+    second capsule's points seen from the first's frame (finite differences)."""
+    model = CollisionModel(World((), robot="ur5"), UR5)
+    rng = np.random.default_rng(12)
+    q = rng.uniform(-math.pi, math.pi, size=(200, 6))
+    qd = rng.uniform(-3.0, 3.0, size=(200, 6))
+    h = 1e-7
+    f0, f1 = frame_chain(UR5, q), frame_chain(UR5, q + h * qd)
+    e0 = model.capsule_ends(f0)
+    e1 = model.capsule_ends(f1)
+    bound = np.abs(qd) @ model.pair_reach_m.T  # (N, P)
+    for p in np.flatnonzero(model.is_self):
+        a, b = int(model.pair_a[p]), int(-1 - model.pair_b[p])
+        fa = int(model.caps.frames[a])
+        for end in (0, 1):
+            # b's point in a's frame, before and after the step
+            inv0 = np.linalg.inv(f0[:, fa])
+            inv1 = np.linalg.inv(f1[:, fa])
+            x0 = np.einsum("nij,nj->ni", inv0[:, :3, :3], e0[end][:, b]) + inv0[:, :3, 3]
+            x1 = np.einsum("nij,nj->ni", inv1[:, :3, :3], e1[end][:, b]) + inv1[:, :3, 3]
+            speed = np.linalg.norm(x1 - x0, axis=-1) / h
+            assert np.all(speed <= bound[:, p] + 1e-6), (model.pair_names[p], end)
+
+
+def test_tool_and_mesh_obstacle_enclosures(tmp_path: Path) -> None:
+    """Tool primitives become capsules that hold them; an STL obstacle becomes a box that
+    holds every vertex, placed by its pose."""
+    from planner.geometry import parse_obstacles, parse_tool_geometry
+    from planner.so3 import pose_rotvec_to_matrix
+
+    tool, _ = parse_tool_geometry(
+        [
+            {"shape": "box", "size_mm": [40, 60, 200], "pose": [0, 0, 100, 0.2, 0, 0]},
+            {"shape": "cylinder", "radius_mm": 30, "length_mm": 80, "pose": [10, 0, 40, 0, 0.5, 0]},
+            {"shape": "sphere", "radius_mm": 25, "pose": [0, 0, 210, 0, 0, 0]},
+        ],
+        "<test>",
+    )
+    box_pose = pose_rotvec_to_matrix(np.array([0.0, 0.0, 0.1, 0.2, 0.0, 0.0]))
+    corners = np.array(np.meshgrid([-20, 20], [-30, 30], [-100, 100])).reshape(3, -1).T * 1e-3
+    world_corners = corners @ box_pose[:3, :3].T + box_pose[:3, 3]
+    a, b, r = (np.asarray(v) for v in tool[0])
+    assert np.all(_segment_distance(world_corners, a, b) <= float(r) + 1e-12)
+    cyl = pose_rotvec_to_matrix(np.array([0.01, 0.0, 0.04, 0.0, 0.5, 0.0]))
+    ang = np.linspace(0, 2 * np.pi, 64)
+    rim = np.concatenate([np.stack([0.03 * np.cos(ang), 0.03 * np.sin(ang), np.full(64, z)], 1)
+                          for z in (-0.04, 0.04)])  # fmt: skip
+    rim_world = rim @ cyl[:3, :3].T + cyl[:3, 3]
+    a, b, r = (np.asarray(v) for v in tool[1])
+    assert np.all(_segment_distance(rim_world, a, b) <= float(r) + 1e-12)
+    assert tool[2][2] == pytest.approx(0.025)
+    # an STL obstacle
+    rng = np.random.default_rng(2)
+    tris = rng.normal(size=(20, 3, 3)) * [100.0, 40.0, 10.0]
+    stl = tmp_path / "part.stl"
+    with stl.open("wb") as fh:
+        fh.write(b"\0" * 80 + struct.pack("<I", len(tris)))
+        for t in tris:
+            fh.write(struct.pack("<12fH", 0, 0, 0, *t.ravel(), 0))
+    (obs,) = parse_obstacles(
+        [{"shape": "mesh", "file": "part.stl", "pose": [500, 0, 100, 0, 0, 1.0]}],
+        str(tmp_path / "cell.toml"),
+    )
+    place = pose_rotvec_to_matrix(np.array([0.5, 0.0, 0.1, 0.0, 0.0, 1.0]))
+    v = read_stl(stl) * 1e-3 @ place[:3, :3].T + place[:3, 3]
+    local = (v - obs.centre) @ obs.rotation
+    assert obs.shape == "box" and obs.source_shape == "mesh"
+    assert np.all(np.abs(local) <= obs.half + 1e-9)

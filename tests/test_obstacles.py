@@ -364,3 +364,25 @@ def test_world_without_obstacles_is_none_for_plain_scenarios() -> None:
     assert load_scenario("paper").world is None
     with pytest.raises(ScenarioError):
         parse_scenario(BASE + "\n[[obstacle]]\nshape = 3\n")
+
+
+def test_given_intervals_that_collide_are_reported_infeasible(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--intervals`` are judged as given: paper's own intervals in paper-cell are infeasible
+    on the collision ratio, exit 3, and the summary names the pair."""
+    paper = plan(load_scenario("paper"))
+    assert "collision" not in paper.summary()
+    scen = tmp_path / "cell.toml"
+    scen.write_text(CELL_TEXT)
+    summary = tmp_path / "s.json"
+    intervals = ",".join(f"{v:.6f}" for v in paper.intervals_s)
+    code = main(["plan", str(scen), "--intervals", intervals, "--summary", str(summary),
+                 "--quiet"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 3 and "collision" in err, err
+    import json
+
+    s = json.loads(summary.read_text())
+    assert s["feasible"] is False and s["ratios"]["collision"] > 1.0
+    assert "camera housing" in s["collision"]["pair"] and not s["collision"]["certified"]

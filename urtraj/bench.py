@@ -55,7 +55,46 @@ def bench_plan(repeat: int = 20) -> dict[str, float]:
         rows[f"{label}: evaluations"] = float(r.evaluations)
         if r.max_joint_jerk_rad_s3 is not None:
             rows[f"{label}: max joint jerk, rad/s^3"] = float(np.max(r.max_joint_jerk_rad_s3))
+    rows.update(bench_collision())
     width = max(len(k) for k in rows)
     for k, v in rows.items():
         print(f"{k:<{width}}  {v:12.4f}")
+    return rows
+
+
+def bench_collision(configurations: int = 20_000) -> dict[str, float]:
+    """Collision figures: pair distances per second on random configurations of the UR5 in
+    paper-cell's world (with and without the broad phase), the mock's per-tick contact check,
+    and the plan of paper-cell (avoidance and certificate included)."""
+    import numpy as np
+
+    from planner.collision import CollisionModel
+    from planner.plan import plan
+    from planner.scenario import load_scenario
+
+    cell = load_scenario("paper-cell")
+    if cell.world is None:  # pragma: no cover - the bundled scenario has a world
+        raise RuntimeError("paper-cell has no collision world")
+    model = CollisionModel(cell.world, cell.robot)
+    q = np.random.default_rng(1).uniform(-np.pi, np.pi, size=(configurations, 6))
+    rows: dict[str, float] = {}
+    for label, cull in (("broad phase", True), ("every pair exact", False)):
+        t0 = time.perf_counter()
+        model.distances(q, cull=cull)
+        dt = time.perf_counter() - t0
+        rows[f"collision: pair distances per s ({label}, {model.n_pairs} pairs)"] = (
+            configurations * model.n_pairs / dt
+        )
+    t0 = time.perf_counter()
+    for row in q[:500]:
+        model.contact(row)
+    rows["collision: mock contact check per tick, ms"] = (time.perf_counter() - t0) / 500 * 1e3
+    t0 = time.perf_counter()
+    r = plan(cell)
+    rows["paper-cell: wall time, s"] = time.perf_counter() - t0
+    rows["paper-cell: T, s"] = r.total_time_s
+    rows["paper-cell: colliding plan's T, s"] = r.colliding_time_s
+    rows["paper-cell: same spline without obstacles, T, s"] = r.obstacle_free_time_s
+    if r.collision is not None:
+        rows["paper-cell: min distance, mm"] = r.collision.min_distance_m * 1e3
     return rows
