@@ -345,3 +345,22 @@ def test_tool_and_mesh_obstacle_enclosures(tmp_path: Path) -> None:
     local = (v - obs.centre) @ obs.rotation
     assert obs.shape == "box" and obs.source_shape == "mesh"
     assert np.all(np.abs(local) <= obs.half + 1e-9)
+
+
+def test_link_capsules_do_not_move_with_the_tcp_setting() -> None:
+    """Frame 6 of the chain is the TCP: the wrist 3 capsule (fitted in the flange frame) and a
+    tool capsule are mapped through the TCP's inverse, so their base-frame placement is the
+    same whatever TCP the model carries."""
+    tcp = (0.01, -0.02, 0.15, 0.3, -0.2, 0.1)
+    tool = (((0.0, 0.0, 0.0), (0.0, 0.0, 0.1), 0.03),)
+    plain = CollisionModel(World((), robot="ur5", tool=tool), UR5)
+    from planner.so3 import pose_rotvec_to_matrix
+
+    with_tcp = CollisionModel(
+        World((), robot="ur5", tool=tool, tcp_in_flange=pose_rotvec_to_matrix(np.array(tcp))),
+        UR5.with_tcp(tcp),
+    )
+    q = np.random.default_rng(4).uniform(-3, 3, size=(50, 6))
+    a = plain.capsule_ends(frame_chain(plain.robot, q))
+    b = with_tcp.capsule_ends(frame_chain(with_tcp.robot, q))
+    assert np.allclose(a[0], b[0], atol=1e-12) and np.allclose(a[1], b[1], atol=1e-12)
