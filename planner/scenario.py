@@ -25,11 +25,12 @@ from .bounds import MAX_KEY_POSES, MAX_POSITION_MM, MAX_ROTATION_VECTOR_RAD, MAX
 from .calibration import ArmCalibration, CalibrationError, read_calibration
 from .controllers import CONTROL_RATES_HZ, RATES_TEXT
 from .errors import ResourceLimitExceeded, ScenarioError
-from .geometry import World, parse_collision_limits, parse_obstacles, parse_tool_geometry
+from .geometry import World
 from .ik import ALL_BRANCHES, Branch
 from .limits import Limits
 from .orientation import ROTATIONS
 from .robot import RobotModel, get_robot
+from .world_parse import parse_collision_limits, parse_obstacles, parse_tool_geometry
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -21,10 +21,11 @@ from planner.distance import (
     capsule_halfspace,
     capsule_sphere,
 )
-from planner.geometry import Obstacle, World, bounding_box, enclosing_capsule, read_stl
+from planner.geometry import Obstacle, World
 from planner.kinematics import frame_chain
 from planner.link_capsules import EXCLUDED_PAIRS, LINK_CAPSULES
 from planner.robot import ROBOTS, UR5
+from planner.stl import bounding_box, enclosing_capsule, read_stl
 
 coal = pytest.importorskip("coal")
 
@@ -304,8 +305,8 @@ def test_self_pair_bound_covers_the_relative_motion() -> None:
 def test_tool_and_mesh_obstacle_enclosures(tmp_path: Path) -> None:
     """Tool primitives become capsules that hold them; an STL obstacle becomes a box that
     holds every vertex, placed by its pose."""
-    from planner.geometry import parse_obstacles, parse_tool_geometry
     from planner.so3 import pose_rotvec_to_matrix
+    from planner.world_parse import parse_obstacles, parse_tool_geometry
 
     tool, _ = parse_tool_geometry(
         [
