@@ -386,3 +386,24 @@ def test_given_intervals_that_collide_are_reported_infeasible(
     s = json.loads(summary.read_text())
     assert s["feasible"] is False and s["ratios"]["collision"] > 1.0
     assert "camera housing" in s["collision"]["pair"] and not s["collision"]["certified"]
+
+
+def test_self_collision_is_avoided_by_the_planner() -> None:
+    """Two key poses over the base's front: the plain spline folds wrist 3 into the forearm
+    (within the 5 mm self clearance, certificate failing); with ``[limits.collision]`` the
+    planner bends the path and certifies it, key poses kept."""
+    poses = np.array([[300, -150, 400, 0, 3.1416, 0], [-300, -150, 400, 0, 3.1416, 0]], float)
+    base = scenario_toml(poses, name="fold")
+    free = plan(parse_scenario(base))
+    scen = parse_scenario(base + "\n[limits.collision]\nself_clearance_mm = 5\n")
+    assert scen.world is not None and not scen.world.obstacles
+    model = CollisionModel(scen.world, UR5)
+    traj = free.trajectory
+    before = certify_clearance(model, traj.t_s, traj.q_rad, traj.qd_rad_s,
+                               scen.limits.joint_acceleration_rad_s2)  # fmt: skip
+    assert not before.ok and before.certified_pair == "forearm / wrist_3"
+    r = plan(scen)
+    assert r.collision is not None and r.collision.ok and r.feasible
+    d = model.distances(r.trajectory.q_rad, cull=False).distance_m
+    assert np.all(d >= model.clearance_m - 1e-12)
+    assert r.colliding_time_s == pytest.approx(free.total_time_s)
