@@ -16,7 +16,9 @@ the worst sample of the first failing check:
   and elbow speed from forward kinematics of the joint samples, and the stopping bound), from
   the velocity columns and from the positions' finite differences;
 * that the trajectory ends at rest (:func:`check_ends_at_rest`): a controller holds the last
-  setpoint, so a trajectory cut while moving would stop the arm dead in one period.
+  setpoint, so a trajectory cut while moving would stop the arm dead in one period;
+* with a collision world (:attr:`JointLimits.collision`, from the sidecar), the clearance at
+  every sample and between samples (:func:`planner.collision.check_clearance`).
 
 The limits themselves never exceed the robot model's maxima (:meth:`JointLimits.for_robot`
 refuses them, :class:`planner.errors.JointMaximumExceeded`).
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +40,9 @@ from .robot import RobotModel
 from .safety import SafetyLimits
 from .safety_check import check_safety
 from .trajectory import Trajectory
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from .collision import CollisionModel
 
 FloatArray = NDArray[np.float64]
 
@@ -131,6 +137,9 @@ class JointLimits:
         safety: the plan's safety-page limits, or None (none set, or a bare CSV).
         arm: the arm the safety limits are checked on (calibrated table and TCP, as planned);
             required with ``safety``.
+        collision: the cell's collision world compiled for the arm (the sidecar's), or None:
+            every sample and every period between samples keeps its clearance
+            (:func:`planner.collision.check_clearance`).
     """
 
     velocity_rad_s: FloatArray
@@ -140,6 +149,7 @@ class JointLimits:
     source: str
     safety: SafetyLimits | None = None
     arm: RobotModel | None = None
+    collision: CollisionModel | None = None
 
     def __post_init__(self) -> None:
         for name in ("velocity_rad_s", "acceleration_rad_s2", "position_min_rad",
@@ -263,3 +273,8 @@ def check_trajectory(
         check_safety(traj.q_rad, traj.qd_rad_s, traj.t_s, period, limits.arm, limits.safety,
                      limits.acceleration_rad_s2, LIMIT_TOLERANCE)  # fmt: skip
     check_ends_at_rest(traj, limits)
+    if limits.collision is not None:
+        from .collision import check_clearance
+
+        check_clearance(limits.collision, traj.t_s, traj.q_rad, traj.qd_rad_s,
+                        limits.acceleration_rad_s2)  # fmt: skip

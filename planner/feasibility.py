@@ -41,6 +41,7 @@ POWERS: dict[str, int] = {
     "tcp_speed": 1,
     "elbow_speed": 1,
     "stopping_time": 1,
+    "collision": 0,  # planner.collision: the worst pair's clearance / its certified distance
 }
 #: Constraints that only exist when the limits set them.
 OPTIONAL: tuple[str, ...] = ("cartesian_jerk", "joint_jerk", "tcp_speed", "elbow_speed",

@@ -89,6 +89,12 @@ def load_trajectory(path: str | Path, controller: str | None) -> LoadedTrajector
         sidecar.check_describes(traj)
         robot = sidecar.robot
         limits = JointLimits.for_robot(robot, sidecar.limits, arm=sidecar.arm)
+        if sidecar.world is not None:  # every sample re-checked against the cell too
+            from dataclasses import replace
+
+            from planner.collision import CollisionModel
+
+            limits = replace(limits, collision=CollisionModel(sidecar.world, sidecar.arm))
     else:
         robot = get_generation(controller or DEFAULT_CONTROLLER).default_robot
         limits = JointLimits.for_robot(robot)
