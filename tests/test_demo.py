@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from urtraj.demo import run_demo
+from urtraj.demo import run_demo, servoj_max_lost
 
 from .mockproc import TIMEOUT_UNIT_S
 from .report_helpers import page_data
@@ -29,9 +29,14 @@ def test_demo_runs_all_three_ways(tmp_path: Path) -> None:
     assert wall_s < DEMO_BUDGET_S * TIMEOUT_UNIT_S / 5.0
     assert summary["total_time_s"] < wall_s
     n_samples = len((out / "paper.csv").read_text().splitlines()) - 1
+    lost = summary["servoj"]["missing"]  # overwritten in the controller: the PC sent late
+    assert lost <= servoj_max_lost(n_samples) == 4
+    assert (lost > 0) == any(w.startswith("servoj: ") and "never executed" in w
+                             for w in outcome.warnings)  # fmt: skip
     for way, max_err in (("servoj", 1e-9), ("program", 1e-9), ("registers", 1e-6)):
         c = summary[way]
-        assert c["planned_setpoints"] == n_samples and c["missing"] == 0, (way, c)
+        assert c["planned_setpoints"] == n_samples, (way, c)
+        assert c["missing"] == (lost if way == "servoj" else 0), (way, c)
         assert c["max_joint_error_rad"] <= max_err
         assert (out / f"{way}.mcap").stat().st_size > 0
         assert (out / "figures" / way / "joints.png").exists()
@@ -44,9 +49,10 @@ def test_demo_runs_all_three_ways(tmp_path: Path) -> None:
     data = page_data(report.read_text())
     ways = ("servoj", "registers", "program")
     assert [run["title"] for run in data["runs"]] == [f"{w} (controller side)" for w in ways]
-    for run in data["runs"]:  # each way's window of the mock's recording, its events too
+    for way, run in zip(ways, data["runs"], strict=True):  # each way's window, its events too
         rows = dict(run["summary"])
-        assert rows["planned setpoints"] == str(n_samples) and rows["missing"] == "0", rows
+        assert rows["planned setpoints"] == str(n_samples), rows
+        assert rows["missing"] == str(summary[way]["missing"]), rows
         assert {"controller", "client"} <= {e["source"] for e in run["events"]}
     assert data["plan"]["binding"]["text"].endswith("(plan summary)")
     layout = json.loads((out / "foxglove-layout.json").read_text())

@@ -72,10 +72,15 @@ def compose(a: list[float], b: list[float]) -> np.ndarray:
     return np.concatenate([t[:3, 3], matrix_to_rotvec(t[:3, :3])])
 
 
+def pose_error(p: list[float] | np.ndarray, q: list[float] | np.ndarray) -> float:
+    """Largest difference of the two poses' 4x4 matrices (rotation vectors as rotations)."""
+    tp, tq = pose_rotvec_to_matrix(np.asarray(p)), pose_rotvec_to_matrix(np.asarray(q))
+    return float(np.abs(tp - tq).max())
+
+
 def assert_same_pose(p: list[float] | np.ndarray, q: list[float] | np.ndarray, tol: float) -> None:
     """Same position and orientation (rotation vectors compared as rotations)."""
-    tp, tq = pose_rotvec_to_matrix(np.asarray(p)), pose_rotvec_to_matrix(np.asarray(q))
-    assert np.abs(tp - tq).max() < tol, f"{list(p)} != {list(q)}"
+    assert pose_error(p, q) < tol, f"{list(p)} != {list(q)}"
 
 
 def movej_duration_s(q0: np.ndarray, q1: np.ndarray, v: float, a: float) -> float:
@@ -213,7 +218,9 @@ def test_inverse_and_forward_kinematics_with_the_tcp(tmp_path: Path) -> None:
             compose(tcp_pose_rotvec(UR5E, np.array(q_tcp)).tolist(), tcp), target, 1e-6
         )
         assert control.moveJ_IK(target.tolist(), 1.0, 2.0)
-        assert_same_pose(receive.getActualTCPPose(), target, 1e-9)
+        # the receive interface's latest package may be one tick older than the move's end
+        wait_for(lambda: pose_error(receive.getActualTCPPose(), target) < 1e-9,
+                 TIMEOUT_UNIT_S, "actual_TCP_pose at the moveJ_IK target")  # fmt: skip
         # no solution: get_inverse_kin fails the script, the call raises, an ERROR event remains
         assert fails(lambda: control.getInverseKinematics([2.0, 0.0, 0.3, 0.0, 3.14, 0.0]))
         assert not control.isProgramRunning()

@@ -17,7 +17,8 @@ beside the recordings. A :class:`urtraj.progress.Progress` shows the step, the o
 each stream.
 
 Exit 0 when every way passes its :class:`drivers.analysis.compare.Thresholds`
-(:func:`demo_thresholds`): every planned setpoint commanded, the acceptance joint errors (<= 1e-9
+(:func:`demo_thresholds`): every planned setpoint commanded (servoJ: all but a few, see
+below), the acceptance joint errors (<= 1e-9
 rad servoj/program, <= 1e-6 rad registers), a complete recording; 1 otherwise. servoj and program
 allow no extra setpoint at all. The register way allows the extras its program is documented to
 produce, and only those: when a setpoint arrives a tick late, the program servos for one tick
@@ -26,7 +27,14 @@ before it sees DONE). Each extra must lie within
 :func:`drivers.analysis.compare.one_tick_extrapolation_rad` of the plan (the plan's own largest
 one-tick extrapolation error, 4.4e-5 rad for ``paper``). Two late ticks in a row put the second
 extrapolation a whole step ahead, and the next setpoint then steps back: that extra fails, as does
-any invented pose. Allowed extras are counted in the table and warned about, like timing (servoj
+any invented pose. The servoJ way may lose a few setpoints and no more
+(:data:`SERVOJ_MAX_LOST_FRACTION`): ur_rtde's servoJ has no buffer, so a setpoint that reaches
+the controller in the same control period as the next one is overwritten before any tick
+executes it (the mock records it as ``overwritten``, compare counts it as missing). That
+happens on a PC without a real-time kernel even when it is nearly idle (1-3 of 974 in about one
+demo in three at load average 0.5 on 2 cores); each lost setpoint is warned about with its
+sample index. The register way buffers ahead and must deliver every setpoint.
+Allowed extras are counted in the table and warned about, like timing (servoj
 period p99 within 0.5 ms of the control period): both measure the machine's scheduling as much as
 the code.
 """
@@ -53,6 +61,10 @@ MAX_JOINT_ERROR_RAD = {"servoj": 1e-9, "registers": 1e-6, "program": 1e-9}
 EXTRAPOLATING_WAYS: frozenset[str] = frozenset()
 """Ways whose controller-side program extrapolates over a late setpoint (extras allowed): none
 since the register way's look-ahead buffer (it executes only the plan's samples)."""
+SERVOJ_MAX_LOST_FRACTION = 0.005
+"""Planned setpoints the servoJ way may lose (overwritten in the controller before a tick
+executed them: the PC sent one late), as a fraction of the plan's samples; each is warned
+about. The other ways must command every setpoint."""
 MAX_PERIOD_P99_ERROR_S = 5e-4
 WINDOW_MARGIN_NS = 50_000_000
 """Slack after each run's streaming window when cutting the mock's recording, ns."""
@@ -195,6 +207,13 @@ def _run_demo(out: Path, figures: bool, realtime: bool, bars: Progress,
         write_json(out / f"{way}.compare.json", cmp)
         summary[way] = cmp
         failures += [f"{way}: {line}" for line in cmp["threshold_failures"]]
+        if way == "servoj" and cmp["missing"] and not cmp["threshold_failures"]:
+            where = ", ".join(f"{a}" if a == b else f"{a}-{b}"
+                              for a, b in cmp.get("missing_sample_ranges") or [])  # fmt: skip
+            warnings.append(f"servoj: {cmp['missing']} of {cmp['planned_setpoints']} planned "
+                            f"setpoints never executed (samples {where}): "
+                            "each reached the controller in the same period as the next one "
+                            "(the PC sent it late); --via registers buffers ahead")  # fmt: skip
         if cmp["extra_setpoints"] and not cmp["threshold_failures"]:
             warnings.append(f"{way}: {cmp['extra_setpoints']} extra setpoints, the program's "
                             "one-tick extrapolations over late setpoints (at most "
@@ -234,7 +253,15 @@ def demo_thresholds(way: str, planned_q: Any) -> Thresholds:
     if way in EXTRAPOLATING_WAYS:
         return Thresholds(MAX_JOINT_ERROR_RAD[way], max_extra=None,
                           max_extra_distance_rad=one_tick_extrapolation_rad(planned_q))  # fmt: skip
+    if way == "servoj":
+        return Thresholds(MAX_JOINT_ERROR_RAD[way], max_missing=servoj_max_lost(len(planned_q)))
     return Thresholds(MAX_JOINT_ERROR_RAD[way])
+
+
+def servoj_max_lost(n_samples: int) -> int:
+    """Setpoints of an ``n_samples`` plan the servoJ way may lose (see
+    :data:`SERVOJ_MAX_LOST_FRACTION`): 4 of the paper's 974."""
+    return int(SERVOJ_MAX_LOST_FRACTION * n_samples)
 
 
 def _fmt(value: Any, scale: float = 1.0, digits: int = 3) -> str:
