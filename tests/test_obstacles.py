@@ -186,9 +186,11 @@ def test_every_bad_obstacle_input_is_one_line_exit_2(
     assert "cell.toml" in err and key in err and value in err, err
 
 
-def test_today_paper_plan_collides_in_paper_cell() -> None:
+def test_today_paper_plan_collides_in_paper_cell(cell_plan) -> None:  # type: ignore[no-untyped-def]
     """The exact plan of ``paper``, checked against paper-cell's world, collides with both the
-    camera housing and the pipe, between key poses."""
+    camera housing and the pipe; on the arm configuration paper-cell plans on (its start
+    configuration's branch) no key pose is near either. (``paper``'s own plan may take another
+    branch: the Cartesian velocity binds, so all shoulder- branches tie to 1e-10 s.)"""
     cell = load_scenario("paper-cell")
     assert cell.world is not None
     traj = plan(load_scenario("paper")).trajectory
@@ -196,13 +198,17 @@ def test_today_paper_plan_collides_in_paper_cell() -> None:
     c = certify_clearance(
         model, traj.t_s, traj.q_rad, traj.qd_rad_s, cell.limits.joint_acceleration_rad_s2
     )
-    assert not c.ok and c.min_distance_m < 0.0 and "camera housing" in c.pair
+    assert not c.ok and c.min_distance_m < 0.0
     d = model.distances(traj.q_rad).distance_m
-    pipe = [i for i, n in enumerate(model.pair_names) if n.endswith("/ pipe")]
-    assert np.min(d[:, pipe]) < 0.0  # the pipe is hit too
+    for name in ("camera housing", "pipe"):  # both are hit
+        pairs = [i for i, n in enumerate(model.pair_names) if n.endswith(f"/ {name}")]
+        assert np.min(d[:, pairs]) < 0.0, name
     # neither obstacle is on a key pose: every key pose keeps > 20 mm from both
-    keys = np.searchsorted(traj.t_s, plan(load_scenario("paper")).key_times_s - 1e-9)
-    assert np.min(d[np.minimum(keys, len(traj.t_s) - 1)]) > 0.02
+    t_cell = cell_plan.trajectory.t_s
+    keys = np.minimum(np.searchsorted(t_cell, cell_plan.key_times_s - 1e-9), len(t_cell) - 1)
+    at_keys = model.distances(cell_plan.trajectory.q_rad[keys]).distance_m
+    obstacle = ~model.is_self
+    assert np.min(at_keys[:, obstacle]) > 0.02
 
 
 @pytest.fixture(scope="module")
@@ -265,7 +271,9 @@ def test_failed_avoidance_is_one_line_exit_3(
     assert "t = " in err and "mm inside the clearance" in err and "(P1-P2)" in err
 
 
-@pytest.mark.parametrize("seed", [2, 4, 6])  # paths clear of self-collision without obstacles
+# seeds whose plain spline the generator below can block (paths clear of self-collision without
+# obstacles): for 2, 3, 5 and 8 no drawn obstacle blocks the path and keeps every key pose clear
+@pytest.mark.parametrize("seed", [1, 4, 6, 7])
 def test_random_obstacles_plan_clear_or_fail_with_one_line(seed: int) -> None:
     """Seeded worlds: key poses clear, the plain spline blocked by a box or a cylinder at one
     of its mid-segment samples. Each plans collision-free (re-checked here on every sample and

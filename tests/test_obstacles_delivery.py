@@ -54,6 +54,10 @@ def test_sidecar_carries_the_world(planned: dict[str, Path]) -> None:
     assert read_sidecar(planned["paper"]).world is None  # type: ignore[union-attr]
 
 
+HIT = ("camera housing", "pipe")
+"""The obstacles of paper-cell that the paper plan goes into."""
+
+
 def _with_world(planned: dict[str, Path], tmp_path: Path) -> Path:
     """The paper trajectory with paper-cell's world in its sidecar (a colliding file)."""
     csv = tmp_path / "colliding.csv"
@@ -71,12 +75,14 @@ def test_export_and_stream_recheck_the_clearance(
     prog = tmp_path / "colliding.script"
     assert main(["export", "urscript", str(csv), "--controller", "cb3", "--out", str(prog)]) == 3
     err = capsys.readouterr().err
-    assert "camera housing" in err and "clearance is 10 mm" in err and err.count("\n") == 1
+    # the paper plan goes into both the camera housing and the pipe; the deepest is named
+    assert any(f"/ {name}" in err for name in HIT) and "clearance is 10 mm" in err
+    assert err.count("\n") == 1
     assert not prog.exists()
     loaded = load_trajectory(csv, None)
     with pytest.raises(ClearanceViolated) as info:
         check_run(loaded.trajectory, loaded.limits, loaded.controller)
-    assert "camera housing" in info.value.pair
+    assert info.value.pair.split(" / ")[1] in HIT
     # --force skips it, as every other re-check
     check_run(loaded.trajectory, loaded.limits, loaded.controller, force=True)
     # the collision-free plan passes

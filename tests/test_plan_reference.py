@@ -48,9 +48,13 @@ def test_held_out_scenarios_are_not_slower(entry: dict[str, Any]) -> None:
 
 
 def test_the_reference_covers_every_bundled_scenario_and_optimizer() -> None:
-    from planner.scenario import bundled_scenarios
+    from planner.scenario import bundled_scenarios, load_scenario
 
-    assert set(DATA["bundled"]) == set(bundled_scenarios())
+    # a scenario with a collision world is planned by the avoidance stage, which came after the
+    # reference's optimizer (fe026f5): there is no "today's T" to hold it to
+    with_world = {n for n in bundled_scenarios() if load_scenario(n).world is not None}
+    assert with_world == {"paper-cell"}
+    assert set(DATA["bundled"]) == set(bundled_scenarios()) - with_world
     for runs in DATA["bundled"].values():
         assert set(runs) == {"exact", "ga", "smooth"}
         assert all("T_s" in r for r in runs.values())
