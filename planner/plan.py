@@ -468,7 +468,7 @@ def _describe_limit(scenario: Scenario, constraint: str, axis: int) -> str:
     """``"joint_velocity of joint 2 (limit 0.01 deg/s)"`` for a constraint and 0-based axis."""
     lim = scenario.limits
     if constraint in CONSTRAINT_AXES:
-        return describe_safety_limit(lim, constraint, axis)
+        return describe_safety_limit(lim.safety, lim.joint_acceleration_rad_s2, constraint, axis)
     field = {
         "joint_velocity": lim.joint_velocity_rad_s,
         "joint_acceleration": lim.joint_acceleration_rad_s2,

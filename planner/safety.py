@@ -37,16 +37,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import PlannerError
 from .kinematics import dh_transform
-
-if TYPE_CHECKING:  # pragma: no cover - typing only (limits imports this module)
-    from .limits import Limits
 
 FloatArray = NDArray[np.float64]
 
@@ -143,13 +139,15 @@ class SafetyLimits:
         return {f: getattr(self, f) for f in SAFETY_FIELDS}
 
 
-def describe_safety_limit(limits: Limits, constraint: str, axis: int) -> str:
-    """``"tcp_speed at the flange (limit 250 mm/s)"`` for a safety constraint and 0-based axis
-    (``limits`` carries the :class:`SafetyLimits`)."""
-    safety = limits.safety or SafetyLimits()
+def describe_safety_limit(
+    safety: SafetyLimits | None, joint_acceleration_rad_s2: FloatArray, constraint: str, axis: int
+) -> str:
+    """``"tcp_speed at the flange (limit 250 mm/s)"`` for a safety constraint and 0-based axis;
+    ``joint_acceleration_rad_s2`` (6,) is the plan's limit the stopping bound uses."""
+    safety = safety or SafetyLimits()
     where = CONSTRAINT_AXES[constraint][axis]
     if constraint == "stopping_time":
-        a = float(limits.joint_acceleration_rad_s2[axis])
+        a = float(joint_acceleration_rad_s2[axis])
         t_stop = safety.stopping_time_s or 0.0
         return (f"stopping_time of {where} (limit {t_stop:.6g} s: "
                 f"|qd| <= {math.degrees(a * t_stop):.6g} deg/s)")  # fmt: skip
