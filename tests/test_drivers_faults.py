@@ -132,3 +132,17 @@ def test_sigint_during_a_stream(tmp_path: Path, way: str) -> None:
     else:
         assert any("stopped, state 6" in text for _, text in mock_events)  # ABORTED -> stopj
         assert "the program stopped the arm" in err
+
+
+def test_a_worker_crashed_by_a_cut_connection_is_reported_as_lost() -> None:
+    """ur_rtde may die by SIGSEGV when the controller cuts its sockets (seen in CI): the
+    supervisor names the signal and, when its stop found the controller unreachable, says
+    that the connection was lost; a crash with the controller still there says only that."""
+    from drivers.stream.program_upload import UNREACHABLE
+    from drivers.stream.servoj_stream import _exit_detail
+
+    cut = _exit_detail(-11, "RTDE receive", f"{UNREACHABLE} for 0.9 s, then stopj(2) sent")
+    assert "killed by SIGSEGV inside ur_rtde" in cut and "connection" in cut and "lost" in cut
+    crash = _exit_detail(-11, "", "stopj(2) sent, dashboard stop sent")
+    assert "SIGSEGV" in crash and "lost" not in crash
+    assert _exit_detail(3, "boom", "stopj(2) sent") == "the servoJ worker exited (3): boom"

@@ -93,6 +93,10 @@ def _close_after_delivery(sock: socket.socket, limit_s: float) -> None:
             pass
 
 
+UNREACHABLE = "the controller did not answer"
+"""How :func:`stop_robot` begins when its first attempts found no controller."""
+
+
 def stop_robot(
     host: str, *, decel_rad_s2: float = STOPJ_DECEL_RAD_S2, timeout_s: float = 0.5,
     retry_s: float = STOP_RETRY_S,
@@ -100,9 +104,12 @@ def stop_robot(
     """Best effort: send ``stopj`` to 30002 and ``stop`` to the dashboard; say what worked.
 
     While neither port answers (a controller restarting, a cable being replugged) the attempt is
-    repeated for up to ``retry_s`` seconds.
+    repeated for up to ``retry_s`` seconds; the answer then starts with :data:`UNREACHABLE`
+    and says for how long (s) the controller did not answer.
     """
-    deadline = time.monotonic() + retry_s
+    first = time.monotonic()
+    deadline = first + retry_s
+    retried = False
     while True:
         done = []
         try:
@@ -120,9 +127,13 @@ def stop_robot(
         except OSError:
             pass
         if done:
-            return ", ".join(done)
+            said = ", ".join(done)
+            if not retried:
+                return said
+            return f"{UNREACHABLE} for {time.monotonic() - first:.1f} s, then {said}"
         if time.monotonic() > deadline:
             return f"the controller could not be reached to send a stop for {retry_s:g} s"
+        retried = True
         time.sleep(0.1)
 
 

@@ -39,7 +39,7 @@ from drivers.record.run_recording import RunLog, now_ns
 from drivers.stream import worker_link as wl
 from drivers.stream.cell import CellSetup
 from drivers.stream.preflight import CheckedTrajectory, ControllerNotReady
-from drivers.stream.program_upload import stop_robot
+from drivers.stream.program_upload import UNREACHABLE, stop_robot
 from drivers.stream.rtde_client import RtdeClient, RtdeConnectionLost, RtdeSetupError
 from drivers.stream.settings import StreamSettings
 from drivers.stream.stream_run import StreamAborted
@@ -178,7 +178,7 @@ class _Supervisor:
                 raise ServoConnectionError(
                     f"the servoJ worker exited ({returncode}) before streaming: {tail or '-'}"
                 )
-            raise self.aborted("dropped", f"the servoJ worker exited ({returncode}): {tail}",
+            raise self.aborted("dropped", _exit_detail(returncode, tail, stop),
                                len(self.log.sent), stop)  # fmt: skip
         if "sent" in out:
             return int(out["sent"])
@@ -190,6 +190,20 @@ class _Supervisor:
         if error.get("kind") == "not_ready":
             raise ControllerNotReady(str(error.get("message", "")))
         raise ServoConnectionError(str(error.get("message", out)))
+
+
+def _exit_detail(returncode: int | None, tail: str, stop: str) -> str:
+    """Why a worker that streamed died without a report: its signal, and the lost connection.
+
+    ur_rtde can crash (SIGSEGV in its receive thread) when the controller cuts the sockets; a
+    stop that found the controller unreachable (:data:`UNREACHABLE`) shows that it did.
+    """
+    how = f"exited ({returncode})"
+    if returncode is not None and returncode < 0:
+        with contextlib.suppress(ValueError):
+            how = f"was killed by {signal.Signals(-returncode).name} inside ur_rtde"
+    lost = "; the connection to the controller was lost" if stop.startswith(UNREACHABLE) else ""
+    return f"the servoJ worker {how}{lost}: {tail or '-'}"
 
 
 class _Abandoned(Exception):
