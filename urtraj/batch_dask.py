@@ -1,8 +1,8 @@
 """A batch of plans on an existing Dask cluster (``urtraj plan ... --dask ADDRESS``).
 
 Needs the ``distributed`` package (``pip install 'urtraj[dask]'``), imported only here, and
-urtraj of the same version on every worker: a task is :func:`urtraj.batch.plan_job` of one
-:class:`~urtraj.batch.BatchJob` (the loaded scenario travels with it) and returns the text of
+urtraj of the same version on every worker: a task is :func:`urtraj.batch_job.plan_job` of one
+:class:`~urtraj.batch_job.BatchJob` (the loaded scenario travels with it) and returns the text of
 the plan's files, so the workers need no access to the scenario files or the output folder.
 
 A scheduler that does not answer within the timeout is exit 4 (the controller / connection
@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 from .errors import EXIT_BAD_INPUT, EXIT_CONTROLLER, UserError
 
 if TYPE_CHECKING:
-    from .batch import BatchJob, BatchRow
+    from .batch_job import BatchJob, BatchRow
 
 
 def connect(address: str, timeout_s: float) -> Any:
@@ -59,7 +59,7 @@ def run_on_dask(jobs: Sequence[BatchJob], client: Any,
     from distributed.comm.core import CommClosedError
     from distributed.scheduler import KilledWorker
 
-    from .batch import BatchRow, bug_row, plan_job
+    from .batch_job import BatchRow, bug_row, plan_job
 
     batch = uuid.uuid4().hex  # keys unique on the cluster, whoever else plans there
     futures: dict[Any, BatchJob] = {}

@@ -18,7 +18,7 @@ from concurrent.futures import Future
 from contextlib import contextmanager, nullcontext
 from typing import Any
 
-from .batch import BatchJob, BatchRow, bug_row, plan_job, sigint_deferred
+from .batch_job import BatchJob, BatchRow, bug_row, plan_job, sigint_deferred
 
 #: set while a pool worker plans, so that SIGINT stops a plan and never an idle worker
 _PLANNING = False
