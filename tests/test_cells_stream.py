@@ -97,7 +97,7 @@ def test_every_program_of_the_register_way_sets_the_cell_before_its_first_move()
 
     cell = CellSetup(tuple(TCP_M_RAD), 2.0, (0.0, 0.0, 0.06))
     approach = approach_program([0.1] * 6, speed_rad_s=1.0, accel_rad_s2=1.0, cell=cell)
-    lookahead = render_lookahead_program(controller="cb3", capacity=16, **cell.program_kwargs())
+    lookahead = render_lookahead_program(controller="cb3", capacity=16, tool=cell.tool_setup())
     for text, move in ((approach, "movej("), (lookahead, "servoj(")):
         assert text.index("set_tcp(p[0.0, 0.0, 0.15, 0.0, 0.0, 0.0])") < text.index(move)
         assert text.index("set_payload(2.0, [0.0, 0.0, 0.06])") < text.index(move)
@@ -105,5 +105,5 @@ def test_every_program_of_the_register_way_sets_the_cell_before_its_first_move()
     assert "set_tcp" not in approach_program([0.1] * 6, speed_rad_s=1.0, accel_rad_s2=1.0,
                                              cell=bare)  # fmt: skip
     assert render_lookahead_program(controller="cb3", capacity=16,
-                                    **bare.program_kwargs()) == render_lookahead_program(
+                                    tool=bare.tool_setup()) == render_lookahead_program(
         controller="cb3", capacity=16)  # fmt: skip

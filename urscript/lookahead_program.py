@@ -57,7 +57,6 @@ buffer so a paused client meets UNDERFLOW first; the program disarms it during t
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -70,8 +69,9 @@ from .parameters import (
     format_float,
 )
 from .render import render_template
-from .servoj_program import cell_setup_lines, header_block, program_function_name
+from .servoj_program import header_block, program_function_name
 from .setpoint_source import DIRECTIVE_KEY, SetpointSource, directive_value
+from .tool_setup import ToolSetup
 
 MAX_SETPOINTS_PER_PACKAGE = 4
 """Setpoints per input package at most (24 double registers, 24-47)."""
@@ -207,9 +207,7 @@ def render_lookahead_program(
     max_joint_speed_rad_s: float = 3.15,
     ramp_decel_rad_s2: float = 4.0,
     stopj_decel_rad_s2: float = 2.0,
-    tcp_m_rad: Sequence[float] | None = None,
-    payload_kg: float | None = None,
-    payload_cog_m: Sequence[float] | None = None,
+    tool: ToolSetup | None = None,
 ) -> str:
     """The URScript look-ahead setpoint program (protocol in the module docstring).
 
@@ -221,9 +219,8 @@ def render_lookahead_program(
         max_joint_speed_rad_s: largest accepted joint step per period, as a speed, rad/s.
         ramp_decel_rad_s2: deceleration of the underflow ramp, rad/s^2, 0.1-10.
         stopj_decel_rad_s2: stopj deceleration at the end, rad/s^2, 0.1-10.
-        tcp_m_rad, payload_kg, payload_cog_m: the cell (TCP in the flange frame, m and rad;
-            payload kg and its centre of gravity, m): ``set_tcp``/``set_payload`` before the
-            program moves (:func:`urscript.servoj_program.cell_setup_lines`); None: not set.
+        tool: the TCP and payload (:class:`urscript.tool_setup.ToolSetup`), set before the
+            program moves; None: not set.
 
     Raises:
         ExportParameterError: a parameter is out of range; the message names value and unit.
@@ -289,6 +286,6 @@ def render_lookahead_program(
            if c != LookaheadCommand.WAIT},
         **{f"state_{s.name.lower()}": str(int(s)) for s in LookaheadState},
     }  # fmt: skip
-    setup = cell_setup_lines(tcp_m_rad, payload_kg, payload_cog_m)
+    setup = [] if tool is None else tool.lines()
     values["header"] += "".join(f"\n  {line}" for line in setup)
     return render_template("rtde_lookahead.script", values)

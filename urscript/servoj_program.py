@@ -20,9 +20,8 @@ so every joint value reads back bit-identical. The program obeys
 
 from __future__ import annotations
 
-import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Literal
 
 import numpy as np
@@ -34,6 +33,7 @@ from .controllers import check_sample_period, get_controller
 from .errors import ExportParameterError
 from .parameters import ApproachSettings, ServoSettings, format_float, format_float_list
 from .render import render_template
+from .tool_setup import ToolSetup
 
 #: Longest line the compact form writes (characters, indentation included), unless a single
 #: sample is longer than this (then it gets a line of its own).
@@ -134,9 +134,7 @@ def render_servoj_program(
     movej_speed_rad_s: float = 0.5,
     movej_accel_rad_s2: float = 0.5,
     stopj_decel_rad_s2: float = 2.0,
-    tcp_m_rad: Sequence[float] | None = None,
-    payload_kg: float | None = None,
-    payload_cog_m: Sequence[float] | None = None,
+    tool: ToolSetup | None = None,
 ) -> str:
     """The URScript program that streams the joint samples ``q_rad`` with ``servoj``.
 
@@ -154,11 +152,8 @@ def render_servoj_program(
         movej_speed_rad_s: speed of the approach movej to the first sample, rad/s, 0.01-1.05.
         movej_accel_rad_s2: its acceleration, rad/s^2, 0.01-1.4.
         stopj_decel_rad_s2: final stopj deceleration, rad/s^2, 0.1-10.
-        tcp_m_rad: the TCP the plan refers to, ``[x, y, z, rx, ry, rz]`` (m, rad, flange
-            frame): the program sets it (``set_tcp``) before it moves, so the controller's TCP
-            pose, TCP speed limit and protective checks refer to the planned tool. None: not set.
-        payload_kg, payload_cog_m: the payload (kg) and its centre of gravity (m, flange
-            frame, 3 values): ``set_payload(m, cog)`` before the program moves. None: not set.
+        tool: the TCP and payload the plan refers to (:class:`urscript.tool_setup.ToolSetup`),
+            set before the program moves; None: not set.
 
     Returns:
         The program text: ASCII, ``\\n`` line ends, ``def ...():`` first, ``end`` last.
@@ -195,7 +190,7 @@ def render_servoj_program(
                      f"{approach.movej_accel_rad_s2:g} rad/s^2"),
     ]  # fmt: skip
     block = _compact_block(q, servo) if form == "compact" else _literal_block(q, servo)
-    setup = cell_setup_lines(tcp_m_rad, payload_kg, payload_cog_m)
+    setup = [] if tool is None else tool.lines()
     return render_template(
         "servoj_program.script",
         {
@@ -211,38 +206,6 @@ def render_servoj_program(
     )
 
 
-def cell_setup_lines(
-    tcp_m_rad: Sequence[float] | None, payload_kg: float | None,
-    payload_cog_m: Sequence[float] | None,
-) -> list[str]:  # fmt: skip
-    """``set_tcp(p[...])`` and ``set_payload(m, [...])`` statements for the cell (m, rad, kg).
-
-    Raises:
-        ExportParameterError: a TCP of not 6 finite values, a negative or non-finite payload,
-            or a centre of gravity of not 3 finite values.
-    """
-    out = []
-    if tcp_m_rad is not None:
-        tcp = [float(v) for v in tcp_m_rad]
-        if len(tcp) != 6 or not all(math.isfinite(v) for v in tcp):
-            raise ExportParameterError(f"tcp {tcp_m_rad!r} needs 6 finite values (m, rad)",
-                                       parameter="tcp_m_rad", value=tcp_m_rad)  # fmt: skip
-        out.append(f"set_tcp(p{format_float_list(tcp)})")
-    if payload_kg is not None:
-        cog = [0.0, 0.0, 0.0] if payload_cog_m is None else [float(v) for v in payload_cog_m]
-        if (
-            not (math.isfinite(payload_kg) and payload_kg >= 0)
-            or len(cog) != 3
-            or not all(math.isfinite(v) for v in cog)
-        ):
-            raise ExportParameterError(
-                f"payload {payload_kg!r} kg at {payload_cog_m!r} m: needs a mass >= 0 kg and 3 "
-                "finite centre-of-gravity values", parameter="payload_kg", value=payload_kg,
-            )  # fmt: skip
-        out.append(f"set_payload({format_float(float(payload_kg))}, {format_float_list(cog)})")
-    return out
-
-
 def render_servoj_program_from_trajectory(
     trajectory: Trajectory,
     *,
@@ -255,9 +218,7 @@ def render_servoj_program_from_trajectory(
     movej_speed_rad_s: float = 0.5,
     movej_accel_rad_s2: float = 0.5,
     stopj_decel_rad_s2: float = 2.0,
-    tcp_m_rad: Sequence[float] | None = None,
-    payload_kg: float | None = None,
-    payload_cog_m: Sequence[float] | None = None,
+    tool: ToolSetup | None = None,
 ) -> str:
     """:func:`render_servoj_program` for ``trajectory.q_rad`` at its ``sample_period_s``."""
     return render_servoj_program(
@@ -272,7 +233,5 @@ def render_servoj_program_from_trajectory(
         movej_speed_rad_s=movej_speed_rad_s,
         movej_accel_rad_s2=movej_accel_rad_s2,
         stopj_decel_rad_s2=stopj_decel_rad_s2,
-        tcp_m_rad=tcp_m_rad,
-        payload_kg=payload_kg,
-        payload_cog_m=payload_cog_m,
+        tool=tool,
     )

@@ -10,7 +10,7 @@ import contextlib
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from . import __version__
 from .errors import UserError
@@ -18,6 +18,7 @@ from .files import atomic_write_text
 
 if TYPE_CHECKING:
     from urscript.servoj_program import Form
+    from urscript.tool_setup import ToolSetup
 
     from .sidecar import Sidecar
 
@@ -83,7 +84,7 @@ def servoj_program_text(trajectory: str, *, controller: str, form: Form = "compa
         return render_servoj_program_from_trajectory(
             loaded.trajectory, controller=controller, name=name or header["scenario"],
             header=header, form=form, lookahead_time_s=lookahead_time_s, gain=gain,
-            **_cell(loaded.sidecar),
+            tool=_tool(loaded.sidecar),
         )  # fmt: skip
 
 
@@ -101,14 +102,15 @@ def _cell_header(sidecar: Sidecar | None) -> dict[str, str]:
     return out
 
 
-def _cell(sidecar: Sidecar | None) -> dict[str, Any]:
+def _tool(sidecar: Sidecar | None) -> ToolSetup | None:
     """The TCP and payload the program sets before it moves: those the sidecar records when
     the plan refers to a tool or a payload (a bare flange without payload sets nothing, so
     programs of such plans are unchanged)."""
+    from urscript.tool_setup import ToolSetup
+
     if sidecar is None or (not any(sidecar.tcp_m_rad) and sidecar.payload_kg == 0.0):
-        return {}
-    return {"tcp_m_rad": sidecar.tcp_m_rad, "payload_kg": sidecar.payload_kg,
-            "payload_cog_m": sidecar.payload_cog_m}  # fmt: skip
+        return None
+    return ToolSetup(sidecar.tcp_m_rad, sidecar.payload_kg, sidecar.payload_cog_m)
 
 
 def rtde_program_text(*, controller: str, register_base: int = 24,

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 from drivers.stream.preflight import PreflightError
+from urscript.tool_setup import ToolSetup
 
 
 @dataclass(frozen=True)
@@ -56,22 +56,16 @@ class CellSetup:
         """A bare flange without payload: nothing to set."""
         return not any(self.tcp_m_rad) and self.payload_kg == 0.0
 
-    def program_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of the program renderers (``tcp_m_rad``, ``payload_kg``,
-        ``payload_cog_m``); empty for a bare flange."""
+    def tool_setup(self) -> ToolSetup | None:
+        """What the generated programs set before they move (None for a bare flange)."""
         if self.is_bare:
-            return {}
-        return {"tcp_m_rad": self.tcp_m_rad, "payload_kg": self.payload_kg,
-                "payload_cog_m": self.payload_cog_m}  # fmt: skip
+            return None
+        return ToolSetup(self.tcp_m_rad, self.payload_kg, self.payload_cog_m)
 
     def program_lines(self) -> list[str]:
         """The URScript statements that set this cell (none for a bare flange)."""
-        from urscript.servoj_program import cell_setup_lines
-
-        kwargs = self.program_kwargs()
-        if not kwargs:
-            return []
-        return cell_setup_lines(kwargs["tcp_m_rad"], kwargs["payload_kg"], kwargs["payload_cog_m"])
+        tool = self.tool_setup()
+        return [] if tool is None else tool.lines()
 
     def text(self) -> str:
         """``"TCP [...] (m, rad), payload 2 kg at [...] m"``."""

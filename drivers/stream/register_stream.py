@@ -169,7 +169,7 @@ def stream_registers(host: str, run: CheckedTrajectory, log: RunLog,
     program = render_lookahead_program(
         controller=controller, capacity=settings.lookahead_for(control_period_s),
         register_base=settings.register_base, lookahead_time_s=settings.lookahead_time_s,
-        gain=settings.gain, **({} if cell is None else cell.program_kwargs()),
+        gain=settings.gain, tool=None if cell is None else cell.tool_setup(),
     )  # fmt: skip
     with RtdeClient(host) as probe:
         probe.setup_outputs(STATE_FIELDS, frequency_hz)

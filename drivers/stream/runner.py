@@ -196,7 +196,7 @@ def program_source(traj: Trajectory, options: RunOptions) -> str:
         lookahead_time_s=settings.lookahead_time_s, gain=settings.gain,
         movej_speed_rad_s=min(settings.approach_speed_rad_s, MOVEJ_SPEED_RANGE_RAD_S[1]),
         movej_accel_rad_s2=min(settings.approach_accel_rad_s2, MOVEJ_ACCEL_RANGE_RAD_S2[1]),
-        **({} if options.cell is None else options.cell.program_kwargs()),
+        tool=None if options.cell is None else options.cell.tool_setup(),
     )  # fmt: skip
     check_program_size(len(source.encode("utf-8")))
     return source
