@@ -193,6 +193,12 @@ INITIAL_TRUST = 0.2
 MIN_TRUST = 1e-6
 #: A step predicting less than this relative gain of T ends the search (far below 1 ms).
 GAIN_TOLERANCE = 1e-8
+#: A step inside the trust region predicting less than this gain ends the search, s: the
+#: linear model's optimum is that close (a twentieth of a millisecond; the plan's duration
+#: is a whole number of control periods of 2 ms or more).
+CONVERGED_GAIN_S = 5e-5
+#: A step longer than this fraction of the trust radius is one the radius limits.
+INSIDE_TRUST = 0.9
 #: Searches of other branches this much slower than the best one after a few iterations are
 #: given up (their rows differ, but a few iterations in, T is within ~0.5 % of its end).
 PRUNE_MARGIN = 0.03
@@ -275,17 +281,27 @@ def optimize_exact_branches(
     max_iterations: int = 100,
     on_iteration: IterationCallback | None = None,
     prune_after: int | None = None,
+    keep_best_after: int | None = None,
+    *,
+    merge: bool = True,
 ) -> list[OptimizationResult]:
     """One SLP search per (branch, start) pair: ``branches[i]`` from ratios ``starts[i]``
     (k, n-1), all searches advancing in lockstep so that each iteration is one batched path
     evaluation. Returns one result per pair (duration inf where a start is infeasible).
 
+    Pairs whose searches cannot differ are searched once (``merge``): same start ratios, same
+    least duration and the same rows entering the LP (within :data:`SAME_ROWS`), e.g. the
+    wrist flips of a path whose binding rows are Cartesian. The search of the first of them
+    stands for the others; at its end the others are evaluated at its result (each result's
+    duration is its own branch's) and, when their rows there are no longer the same, searched
+    on their own from it.
+
     ``prune_after``: after that many iterations, searches more than :data:`PRUNE_MARGIN`
-    slower than the best stop where they are.
+    slower than the best stop where they are. ``keep_best_after``: after that many
+    iterations only the best search (:func:`best_result`'s choice) goes on.
 
     ``on_iteration`` is called once per search and iteration with the best duration so far (s).
     """
-    t0 = evaluate(starts, branches, paired=True).min_duration()
     n_int = starts.shape[1]
     spacing = min(COLOR_SPACING, n_int)
     colour = np.arange(n_int) % spacing
@@ -293,29 +309,53 @@ def optimize_exact_branches(
     offsets = None if spacing == n_int else np.arange(-(spacing // 2), spacing // 2 + 1)
     span_interval = evaluate.span_interval(starts[0])
 
-    def points(ys: list[FloatArray], which: list[int]) -> list[_Point]:
-        batch = np.vstack([np.vstack([y, y + directions]) for y in ys])
-        rows_branches = [branches[i] for i in which for _ in range(spacing + 1)]
-        log_d, need, span, scales = _rows(evaluate, rows_branches, batch)
-        out = []
-        for j, y in enumerate(ys):
-            ld = log_d[j * (spacing + 1) : (j + 1) * (spacing + 1)]
-            with np.errstate(invalid="ignore"):
-                grad = np.nan_to_num((ld[1:] - ld[0]) / FD_STEP, posinf=0.0, neginf=0.0)
-            out.append(_Point(y, float(need[j * (spacing + 1)]), ld[0], grad, span, scales))
-        return out
+    def differences(y: FloatArray, log_d: FloatArray, which: list[int]) -> FloatArray:
+        """Forward differences (len(which), colors, R) of the rows at log-durations y."""
+        batch = (y[:, None, :] + directions[None]).reshape(-1, n_int)
+        ld = _rows(evaluate, [branches[i] for i in which for _ in range(spacing)], batch)[0]
+        ld = ld.reshape(len(which), spacing, -1)
+        with np.errstate(invalid="ignore"):
+            grad = (ld - log_d[:, None, :]) / FD_STEP
+        return np.nan_to_num(grad, posinf=0.0, neginf=0.0)
 
+    def points(ys: list[FloatArray], which: list[int]) -> list[_Point]:
+        y = np.vstack(ys)
+        batch = np.concatenate([y[:, None, :], y[:, None, :] + directions[None]], axis=1)
+        rows_branches = [branches[i] for i in which for _ in range(spacing + 1)]
+        log_d, need, span, scales = _rows(evaluate, rows_branches, batch.reshape(-1, n_int))
+        log_d = log_d.reshape(len(ys), spacing + 1, -1)
+        with np.errstate(invalid="ignore"):
+            grad = (log_d[:, 1:] - log_d[:, :1]) / FD_STEP
+        grad = np.nan_to_num(grad, posinf=0.0, neginf=0.0)
+        need = need[:: spacing + 1]
+        return [
+            _Point(ys[j], float(need[j]), log_d[j, 0], grad[j], span, scales)
+            for j in range(len(ys))
+        ]
+
+    y0 = np.log(starts)
+    log_d0, t0, row_span, row_scale = _rows(evaluate, branches, y0)
     live = [i for i in range(len(branches)) if np.isfinite(t0[i]) and t0[i] < _BIG_S]
+    groups = _same_searches(y0, log_d0, t0, row_scale, live if merge else [])
+    groups.update({i: [i] for i in live if not merge})
+    leads = list(groups)
     state: dict[int, _Search] = {}
-    if live:
-        firsts = points([np.log(starts[i] * t0[i]) for i in live], live)
-        state = {i: _Search(p) for i, p in zip(live, firsts, strict=True)}
-    row_interval = span_interval[firsts[0].row_span] if live else np.zeros(0, dtype=int)
+    if leads:
+        grads = differences(y0[leads], log_d0[leads], leads)
+        state = {
+            i: _Search(_Point(y0[i], float(t0[i]), log_d0[i], grads[j], row_span, row_scale))
+            for j, i in enumerate(leads)
+        }
+    row_interval = span_interval[row_span]
     best_so_far = min((p.cur.duration_s for p in state.values()), default=np.inf)
     for iteration in range(max_iterations):
         if iteration == prune_after:
             for search in state.values():
                 search.done |= search.cur.duration_s > best_so_far * (1.0 + PRUNE_MARGIN)
+        if iteration == keep_best_after and state:
+            keep = _first_best({i: s.cur.duration_s for i, s in state.items()})
+            for i, search in state.items():
+                search.done |= i != keep
         steps: dict[int, tuple[FloatArray, float]] = {}
         for i, search in state.items():
             if search.done:
@@ -334,16 +374,94 @@ def optimize_exact_branches(
             best_so_far = min(best_so_far, state[i].cur.duration_s)
             if on_iteration is not None:
                 on_iteration(best_so_far)
+    found: dict[int, tuple[FloatArray, float, tuple[float, ...]]] = {}
+    for i, search in state.items():
+        found[i] = (search.cur.y, search.cur.duration_s, tuple(search.history))
+    followers = [(m, lead) for lead, ms in groups.items() for m in ms if m != lead]
+    if followers:  # each evaluated at its lead's result: the same rows there, or its own search
+        ys = np.vstack([state[lead].cur.y for _, lead in followers])
+        log_d, need, _, _ = _rows(evaluate, [branches[m] for m, _ in followers], ys)
+        apart: list[int] = []
+        for j, (m, lead) in enumerate(followers):
+            cur = state[lead].cur
+            found[m] = (cur.y, float(need[j]), tuple(state[lead].history))
+            same = _same_searches(
+                np.vstack([cur.y, ys[j]]), np.vstack([cur.log_d, log_d[j]]),
+                np.array([cur.duration_s, need[j]]), row_scale, [0, 1],
+            )  # fmt: skip
+            if len(same) != 1:
+                apart.append(m)
+        if apart:
+            own_starts = np.vstack([
+                np.exp(found[m][0]) if np.isfinite(found[m][1]) else starts[m] for m in apart
+            ])  # fmt: skip
+            own_starts /= own_starts.sum(axis=1, keepdims=True)
+            own = optimize_exact_branches(
+                evaluate, [branches[m] for m in apart], own_starts, max_iterations,
+                on_iteration, merge=False,
+            )  # fmt: skip
+            for m, res in zip(apart, own, strict=True):
+                if res.duration_s < found[m][1]:
+                    found[m] = (np.log(res.ratios), res.duration_s, found[m][2] + res.history_s)
     out = []
     for i, branch in enumerate(branches):
-        if i not in state:
+        if i not in found:
             out.append(OptimizationResult(starts[i], np.inf, branch, evaluate.evaluations, ()))
             continue
-        cur = state[i].cur
-        h = np.exp(cur.y)
-        out.append(OptimizationResult(h / h.sum(), cur.duration_s, branch, evaluate.evaluations,
-                                      tuple(state[i].history)))  # fmt: skip
+        y, duration, history = found[i]
+        h = np.exp(y)
+        out.append(OptimizationResult(h / h.sum(), duration, branch, evaluate.evaluations, history))
     return out
+
+
+#: Durations within this of the shortest one are a tie, broken by order (s): the IK branches
+#: of a path whose binding rows are the same (wrist flips, Cartesian limits) reach the same T
+#: up to rounding, and the first in the caller's order is taken, not the one rounding favours.
+TIE_S = 1e-6
+#: Searches whose rows entering the LP agree to this (log of the ratio, i.e. relative), with
+#: least durations agreeing to it (relative), are one search.
+SAME_ROWS = 1e-9
+
+
+def _first_best(durations_s: dict[int, float]) -> int:
+    """The first key (in insertion order) whose duration is within :data:`TIE_S` of the
+    least one."""
+    least = min(durations_s.values())
+    return next(i for i, t in durations_s.items() if t <= least + TIE_S)
+
+
+def best_result(results: Sequence[OptimizationResult]) -> OptimizationResult:
+    """The shortest of ``results`` (non-empty), ties within :data:`TIE_S` going to the first."""
+    return results[_first_best({i: r.duration_s for i, r in enumerate(results)})]
+
+
+def _same_searches(
+    y: FloatArray, log_d: FloatArray, need: FloatArray, scale: FloatArray, live: list[int]
+) -> dict[int, list[int]]:
+    """Searches (first index -> every index, in order) among ``live`` that start from the
+    same log-durations ``y`` (batch, n-1) with least durations ``need`` (batch,) s and rows
+    ``log_d`` (batch, R) whose values at that duration agree where they enter the LP (at or
+    above :data:`ROW_FLOOR` of the binding level) to :data:`SAME_ROWS`."""
+    groups: dict[int, list[int]] = {}
+    if not live:
+        return groups
+    shift = np.log(need / np.exp(y).sum(axis=1))
+    with np.errstate(invalid="ignore"):
+        tight = log_d - shift[:, None] * scale[None, :]
+        entering = tight >= np.log(ROW_FLOOR)
+    for i in live:
+        for lead, members in groups.items():
+            if (
+                np.array_equal(y[i], y[lead])
+                and abs(need[i] - need[lead]) <= SAME_ROWS * need[lead]
+                and np.array_equal(entering[i], entering[lead])
+                and np.all(np.abs(tight[i, entering[i]] - tight[lead, entering[i]]) <= SAME_ROWS)
+            ):
+                members.append(i)
+                break
+        else:
+            groups[i] = [i]
+    return groups
 
 
 class _Search:
@@ -363,7 +481,9 @@ class _Search:
         n_int: int,
     ) -> tuple[FloatArray, float] | None:
         """The next trial log-durations and the gain of T (s) the LP predicts, or None when
-        the search has converged."""
+        the search has converged: the LP predicts less than :data:`GAIN_TOLERANCE` of T, or
+        less than :data:`CONVERGED_GAIN_S` with a step inside the trust region (the linear
+        model's own optimum, not one the radius cut short)."""
         cur = self.cur
         h = np.exp(cur.y)
         shift = np.log(cur.duration_s / h.sum())  # to the least feasible durations
@@ -378,21 +498,26 @@ class _Search:
         predicted = -float(h_tight @ dy)
         if predicted <= GAIN_TOLERANCE * cur.duration_s:
             return None
+        if predicted <= CONVERGED_GAIN_S and np.max(np.abs(dy)) < INSIDE_TRUST * self.trust:
+            return None
         self._dy = dy
         return cur.y + shift + dy, predicted
 
     def update(self, trial: _Point, predicted: float) -> None:
-        """Accept or reject a trial; adapt the trust radius; decide whether to stop."""
+        """Accept or reject a trial; adapt the trust radius; decide whether to stop. A
+        rejected step shrinks the radius below the step's own length (a step well inside
+        the radius would otherwise be proposed again)."""
         gain = self.cur.duration_s - trial.duration_s
+        step = float(np.max(np.abs(self._dy)))
         if gain > 0.0:
             self.cur = trial
-            if gain > 0.5 * predicted and np.max(np.abs(self._dy)) > 0.9 * self.trust:
+            if gain > 0.5 * predicted and step > INSIDE_TRUST * self.trust:
                 self.trust *= 2.0
             elif gain < 0.25 * predicted:
                 self.trust *= 0.5
             self.stalls = self.stalls + 1 if gain < STALL_GAIN * trial.duration_s else 0
         else:
-            self.trust *= 0.25
+            self.trust = 0.25 * min(self.trust, step)
         self.history.append(self.cur.duration_s)
         if self.trust < MIN_TRUST or self.stalls >= STALLS:
             self.done = True

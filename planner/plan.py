@@ -34,6 +34,7 @@ from .optimize import (
     IterationCallback,
     OptimizationResult,
     ProgressCallback,
+    best_result,
     optimize_exact,
     optimize_exact_branches,
     optimize_ga,
@@ -56,13 +57,14 @@ __all__ = [
     "ConstraintReport",
     "PlanOptions",
     "PlanResult",
+    "branch_preference",
     "candidate_branches",
     "plan",
 ]
 
 #: Samples per knot span of the certification grid (on top of every control-period sample).
 CERTIFY_SAMPLES_PER_SPAN = 256
-#: SLP iterations of every valid IK branch, and of the polish of the best one.
+#: SLP iterations of every valid IK branch; then the best one goes on for POLISH_ITERATIONS.
 BRANCH_ITERATIONS = 8
 #: After this many iterations the branches far behind the best stop (optimize.PRUNE_MARGIN).
 BRANCH_PRUNE_AFTER = 3
@@ -107,6 +109,27 @@ def candidate_branches(scenario: Scenario) -> list[Branch]:
             reason="start configuration mismatch",
         )
     return out
+
+
+def branch_preference(scenario: Scenario, branches: list[Branch]) -> list[Branch]:
+    """``branches`` in the order that breaks ties between equally fast ones
+    (:data:`planner.optimize.TIE_S`): nearest first to the scenario's start configuration
+    (largest wrapped joint difference of the branch's IK solution at the first key pose, rad)
+    when it has one, and in the IK branch table's order (:data:`planner.ik.ALL_BRANCHES`,
+    index 0..7) otherwise and among equally near ones."""
+    table = sorted(branches, key=lambda b: b.index)
+    start = scenario.start_configuration_rad
+    if start is None:
+        return table
+    first = pose_rotvec_to_matrix(scenario.key_poses[0])
+
+    def distance(b: Branch) -> float:
+        q = ik_branch(scenario.robot, first, b)
+        if not np.all(np.isfinite(q)):
+            return math.inf
+        return float(np.max(np.abs((q - start + np.pi) % (2 * np.pi) - np.pi)))
+
+    return sorted(table, key=distance)
 
 
 class _Stage:
@@ -229,37 +252,28 @@ def plan(
             )
         ratios, duration, history = res.ratios, res.duration_s, res.history_s
     else:
-        best: OptimizationResult | None = None
-        # every valid branch gets a short run from its best start, the best one a polish
-        # that continues from where its short run ended
-        iterations, polish_iterations = BRANCH_ITERATIONS, POLISH_ITERATIONS
-        budget = iterations * len(valid) + polish_iterations
-        stage = _Stage(progress, "exact", budget)
+        # every valid branch gets a short run from its best start, the best one (ties to the
+        # preferred branch, see branch_preference) goes on to convergence
+        valid = branch_preference(scenario, valid)
+        iterations = BRANCH_ITERATIONS + (0 if smooth else POLISH_ITERATIONS)
+        stage = _Stage(progress, "exact", BRANCH_ITERATIONS * len(valid) + POLISH_ITERATIONS)
         firsts = np.array([starts[int(np.argmin(t_screen[branches.index(b)]))] for b in valid])
-        for res in optimize_exact_branches(
-            evaluate,
-            valid,
-            firsts,
-            max_iterations=iterations,
-            on_iteration=stage.callback,
-            prune_after=BRANCH_PRUNE_AFTER,
-        ):
-            if best is None or res.duration_s < best.duration_s:
-                best = res
-        if best is None or not math.isfinite(best.duration_s):
+        best = best_result(
+            optimize_exact_branches(
+                evaluate,
+                valid,
+                firsts,
+                max_iterations=iterations,
+                on_iteration=stage.callback,
+                prune_after=BRANCH_PRUNE_AFTER,
+                keep_best_after=BRANCH_ITERATIONS,
+            )
+        )
+        if not math.isfinite(best.duration_s):
             raise InfeasibleTrajectoryError(
                 "no ratios give a feasible path (" + _range_violation(screen) + ")"
             )
         if not smooth:  # the smooth optimizer only needs a good start
-            polish = optimize_exact(
-                evaluate,
-                best.branch,
-                best.ratios[None, :],
-                max_iterations=polish_iterations,
-                on_iteration=stage.callback,
-            )
-            if polish.duration_s < best.duration_s:
-                best = polish
             best = _refine(problem, search_limits, opts, scenario, evaluate, best, starts, stage)
         stage.finish(best.duration_s)
         branch, ratios, duration = best.branch, best.ratios, best.duration_s

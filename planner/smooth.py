@@ -38,8 +38,10 @@ from .lp import solve_lp
 from .path import PathProblem
 from .smooth_terms import (
     ConstraintKind,
+    Quantities,
     cartesian_gradient,
     constraint_kinds,
+    join_samples,
     joint_gradient,
     kind_values,
     prune_rows,
@@ -47,6 +49,7 @@ from .smooth_terms import (
     ratios_from_log,
     sample_parameters_of,
     select_rows,
+    take_samples,
 )
 
 FloatArray = NDArray[np.float64]
@@ -225,6 +228,7 @@ def optimize_smooth(
     trust = settings.initial_trust
     extra: dict[tuple[int, int, int], float] = {}
     stalls = 0
+    cache = _SampleCache()
     for _ in range(settings.iterations):
         if on_iteration is not None:  # one call per iteration, with the best so far
             on_iteration(t_cur)
@@ -246,16 +250,20 @@ def optimize_smooth(
             settings,
             trust,
             extra_rows,
+            cache,
         )
         evaluations += 1
         if step is None:
             trust *= 0.5
             continue
         x_new, ctrl_new, predicted = step
+        if predicted < CONVERGED_GAIN:  # the linear model has nothing left to give
+            break
         t_new, q_new, dist_new, per_new = dense(x_new, ctrl_new)
         history.append(t_new)
         if math.isfinite(t_new) and t_new < t_cur * (1.0 - 1e-7):
             gain = (t_cur - t_new) / t_cur
+            cache = _SampleCache()  # a new point
             x, ctrl, q_dense, per_kind, t_cur, dist_cur = (
                 x_new,
                 ctrl_new,
@@ -264,13 +272,13 @@ def optimize_smooth(
                 t_new,
                 dist_new,
             )
-            if gain > 0.5 * predicted:
-                trust = min(2.0 * trust, settings.initial_trust * 8.0)
+            if gain > GROW_RATIO * predicted:
+                trust = min(TRUST_GROWTH * trust, settings.initial_trust * 8.0)
             elif gain < 0.1 * predicted:
                 trust *= 0.5
             stalls = stalls + 1 if gain < settings.tolerance else 0
         else:
-            trust *= 0.3
+            trust *= REJECT_SHRINK
             if per_new:
                 extra.update(
                     select_rows(
@@ -291,8 +299,60 @@ RATIO_TRUST = 20.0
 CORRIDOR_SLACK = 0.99
 #: Trust radius (m or rad) below which the search stops.
 MIN_TRUST = 1e-4
+#: The trust radius grows by TRUST_GROWTH after a step that gained more than GROW_RATIO of
+#: its prediction, and shrinks by REJECT_SHRINK after a rejected one.
+TRUST_GROWTH = 2.0
+GROW_RATIO = 0.5
+REJECT_SHRINK = 0.3
 #: Largest relative reduction of T one step may predict.
 MAX_SPEEDUP_PER_STEP = 0.2
+#: A step predicting less than this relative reduction of T ends the search (0.07 ms of 7 s;
+#: the plan's duration is a whole number of control periods of 2 ms or more).
+CONVERGED_GAIN = 1e-5
+
+
+class _SampleCache:
+    """The quantities (:func:`planner.smooth_terms.quantities`) evaluated at one point, by
+    dense-grid sample: a step after a rejected trial starts from the same point with more
+    rows, and evaluates only the samples it has not seen (or needs partials of)."""
+
+    def __init__(self) -> None:
+        self.samples = np.zeros(0, dtype=int)  # sorted dense-grid indices
+        self.partials = np.zeros(0, dtype=bool)  # whether each has the joint-map partials
+        self.qty: Quantities | None = None
+
+    def get(
+        self,
+        samples: NDArray[np.int_],
+        partials: NDArray[np.bool_],
+        compute: Callable[[NDArray[np.int_], NDArray[np.bool_]], Quantities],
+    ) -> Quantities:
+        """Quantities of ``samples`` (sorted, unique) with partials where ``partials``."""
+        pos = np.minimum(np.searchsorted(self.samples, samples), max(self.samples.size - 1, 0))
+        have = self.samples.size > 0
+        known = (
+            (self.samples[pos] == samples) & (self.partials[pos] | ~partials)
+            if have
+            else np.zeros(samples.size, dtype=bool)
+        )
+        if not np.all(known):
+            new = samples[~known]
+            fresh = compute(new, partials[~known])
+            if self.qty is None:
+                self.qty, self.samples, self.partials = fresh, new, partials[~known]
+            else:
+                keep = ~np.isin(self.samples, new)
+                joined = join_samples(take_samples(self.qty, np.flatnonzero(keep)), fresh)
+                order_samples = np.concatenate([self.samples[keep], new])
+                order = np.argsort(order_samples, kind="stable")
+                self.qty = take_samples(joined, order)
+                self.samples = order_samples[order]
+                self.partials = np.concatenate([self.partials[keep], partials[~known]])[order]
+        if self.qty is None:  # pragma: no cover - a step has at least one row
+            raise PlannerError("no samples to evaluate")
+        if self.samples.size == samples.size:
+            return self.qty
+        return take_samples(self.qty, np.searchsorted(self.samples, samples))
 
 
 def _lp_step(
@@ -310,6 +370,7 @@ def _lp_step(
     settings: SmoothSettings,
     trust: float,
     extra_rows: ExtraRows | None = None,
+    cache: _SampleCache | None = None,
 ) -> tuple[FloatArray, FloatArray, float] | None:
     """One trust-region linear-programming step on the selected rows.
 
@@ -329,16 +390,14 @@ def _lp_step(
     nf, n_ctrl = x0.size, ctrl0.shape[0]
     nc = ctrl0.size
     xs = np.vstack([x0, x0 + RATIO_STEP * np.eye(nf)])
-    qty = quantities(
-        problem,
-        branch,
-        xs,
-        ctrl0,
-        interval[sel],
-        fraction[sel],
-        q_dense[sel],
-        with_partials=joint_samples,
-    )
+
+    def compute(samples: NDArray[np.int_], partials: NDArray[np.bool_]) -> Quantities:
+        return quantities(
+            problem, branch, xs, ctrl0, interval[samples], fraction[samples], q_dense[samples],
+            with_partials=partials if np.any(partials) else False,
+        )  # fmt: skip
+
+    qty = (cache or _SampleCache()).get(sel, joint_samples, compute)
     w = np.zeros((nf + 1, rk.size))
     dw = np.zeros((rk.size, n_ctrl, 6))
     for k, kind in enumerate(kinds):

@@ -64,6 +64,39 @@ class Quantities:
     knots: FloatArray
 
 
+def take_samples(qty: Quantities, index: NDArray[np.int_]) -> Quantities:
+    """The quantities of samples ``index`` (S',) of ``qty`` (partials zero where absent)."""
+    partials = {k: {j: d[index] for j, d in by.items()} for k, by in qty.partials.items()}
+    return Quantities(
+        [b[:, index] for b in qty.basis],
+        [p[:, index] for p in qty.pose_jet],
+        [q[:, index] for q in qty.joint_jet],
+        qty.m[:, index],
+        partials,
+        qty.knots,
+    )
+
+
+def join_samples(first: Quantities, second: Quantities) -> Quantities:
+    """The samples of ``first`` then those of ``second`` (the same x batch and P)."""
+    n1, n2 = first.m.shape[1], second.m.shape[1]
+    partials: dict[int, dict[int, FloatArray]] = {}
+    for k in sorted(set(first.partials) | set(second.partials)):
+        a, b = first.partials.get(k, {}), second.partials.get(k, {})
+        partials[k] = {
+            j: np.concatenate([a.get(j, np.zeros((n1, 6, 6))), b.get(j, np.zeros((n2, 6, 6)))])
+            for j in range(k)
+        }
+    return Quantities(
+        [np.concatenate(pair, axis=1) for pair in zip(first.basis, second.basis, strict=True)],
+        [np.concatenate(p, axis=1) for p in zip(first.pose_jet, second.pose_jet, strict=True)],
+        [np.concatenate(q, axis=1) for q in zip(first.joint_jet, second.joint_jet, strict=True)],
+        np.concatenate([first.m, second.m], axis=1),
+        partials,
+        first.knots,
+    )
+
+
 def sample_parameters_of(
     problem: PathProblem, x: FloatArray, interval: NDArray[np.int_], fraction: FloatArray
 ) -> tuple[FloatArray, FloatArray]:

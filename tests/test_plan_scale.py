@@ -136,7 +136,8 @@ def test_coloured_differences_are_independent_of_the_path_length() -> None:
         result = optimize_exact(evaluate, scenario.ik_branch, starts, max_iterations=2)
         assert np.isfinite(result.duration_s)
         counts.append(result.evaluations)
-    assert counts[0] == counts[1] == 1 + 3 * (COLOR_SPACING + 1)
+    # the start's rows (which give its least duration), their differences, then two iterations
+    assert counts[0] == counts[1] == 1 + COLOR_SPACING + 2 * (COLOR_SPACING + 1)
 
 
 def test_ga_fitness_evaluates_copies_once_with_the_same_verdicts() -> None:

@@ -84,7 +84,8 @@ class Progress:
             )
             bar.set_postfix_str(f"best {_best(best_s)}", refresh=False)
             bar.update(done - bar.n)  # draws at most every tqdm mininterval (0.1 s)
-            if done >= total:
+            if done >= total:  # drawn once at its end, also when the stage took less
+                bar.refresh()
                 self._close(f"plan:{stage}")
 
         return update
