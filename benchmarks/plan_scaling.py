@@ -7,6 +7,11 @@ smooth), every row runs ``python -m urtraj.cli plan FILE --optimizer OPT --quiet
 as a whole process (start-up included) ``--repeat`` times and reports the median process wall
 time, the in-process planning time and the evaluations from the summary, and T.
 
+Before timing, the packages of the checkout are compiled to bytecode (``compileall``), as an
+installed package has them: with ``PYTHONDONTWRITEBYTECODE`` set, or in a read-only tree,
+every process would otherwise compile the project's sources again (about 0.1 s of each
+start-up). ``--no-compile`` times the tree as it is.
+
 ``--root DIR`` runs another checkout of the project (e.g. an export of an older commit) with
 the same Python, for a before/after table. The acceptance figures of issue 13 are printed at
 the end (time(48)/time(6), 200 poses, paper exact, paper GA, paper-smooth smooth); nothing is
@@ -18,6 +23,7 @@ Run: ``python benchmarks/plan_scaling.py [--sizes 6 12 24 48 96 200] [--repeat 3
 from __future__ import annotations
 
 import argparse
+import compileall
 import json
 import os
 import statistics
@@ -41,6 +47,18 @@ BUNDLED: tuple[tuple[str, str], ...] = (
     ("paper-smooth", "smooth"),
 )
 ROOT = Path(__file__).resolve().parents[1]
+#: The project's packages (pyproject.toml), compiled before timing.
+PACKAGES = ("planner", "urscript", "drivers", "mocks", "urtraj")
+
+
+def compile_packages(root: Path) -> list[str]:
+    """Compile the packages under ``root`` to bytecode (``__pycache__``, as ``pip install``
+    does); returns the names of those that compiled cleanly."""
+    done = []
+    for name in PACKAGES:
+        if (root / name).is_dir() and compileall.compile_dir(root / name, quiet=1):
+            done.append(name)
+    return done
 
 
 def run_plan(
@@ -105,7 +123,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout", type=float, default=600.0, help="per process, seconds")
     parser.add_argument("--json", type=Path, help="also write the rows as JSON")
     parser.add_argument("--check", action="store_true", help="exit 1 if an acceptance misses")
+    parser.add_argument(
+        "--no-compile", action="store_true", help="do not compile the packages to bytecode first"
+    )
     args = parser.parse_args(argv)
+    if args.no_compile:
+        print("bytecode: not compiled first (--no-compile): start-up may include compiling")
+    else:
+        compiled = compile_packages(args.root)
+        print(f"bytecode: compiled {', '.join(compiled) or 'nothing'} first (as installed)")
     rows: list[tuple[str, str, dict[str, Any]]] = []
     header = "| scenario | optimizer | process wall, s | planning, s | evaluations | T, s |"
     print(f"root {args.root}, load average {os.getloadavg()[0]:.2f}, repeat {args.repeat}")

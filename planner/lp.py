@@ -59,15 +59,16 @@ def solve_lp(
     upper: FloatArray,
     a_eq: FloatArray | None = None,
     b_eq: FloatArray | None = None,
+    *,
+    presolve: bool = True,
 ) -> FloatArray | None:
     """``argmin cost . x`` s.t. ``a_ub x <= b_ub``, ``a_eq x = b_eq``, ``lower <= x <= upper``.
 
     ``a_ub`` (r, n) and ``a_eq`` (e, n) are dense (only their nonzeros reach the solver); bounds
-    may be +-inf. Returns x (n,), or None when HiGHS does not report an optimum.
+    may be +-inf. ``presolve=False`` skips HiGHS's presolve (for dense programs it cannot
+    shrink, where it costs more than it saves). Returns x (n,), or None when HiGHS does not
+    report an optimum.
     """
-    import highspy
-
-    n = cost.size
     rows = [a_ub] if a_eq is None else [a_ub, a_eq]
     a = np.vstack(rows) if len(rows) > 1 else a_ub
     lo_rows = np.full(a_ub.shape[0], -_INF)
@@ -76,9 +77,49 @@ def solve_lp(
         lo_rows = np.concatenate([lo_rows, b_eq])
         hi_rows = np.concatenate([hi_rows, b_eq])
     col, row = np.nonzero(a.T)  # column-major order of the nonzeros
+    return _solve(
+        cost, (row, col, a.T[col, row]), a.shape[0], lo_rows, hi_rows, lower, upper, presolve
+    )
+
+
+def solve_lp_sparse(
+    cost: FloatArray,
+    entries: tuple[NDArray[np.int_], NDArray[np.int_], FloatArray],
+    b_ub: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    *,
+    presolve: bool = True,
+) -> FloatArray | None:
+    """:func:`solve_lp` with ``a_ub`` given by its nonzeros ``(row, column, value)`` (each
+    (nnz,), any order; b_ub (r,) gives the number of rows) and no equalities: a program of
+    thousands of rows is never made dense."""
+    row, col, value = entries
+    order = np.lexsort((row, col))
+    return _solve(
+        cost, (row[order], col[order], value[order]), b_ub.size,
+        np.full(b_ub.size, -_INF), np.asarray(b_ub, dtype=float), lower, upper, presolve,
+    )  # fmt: skip
+
+
+def _solve(
+    cost: FloatArray,
+    entries: tuple[NDArray[np.int_], NDArray[np.int_], FloatArray],
+    n_rows: int,
+    lo_rows: FloatArray,
+    hi_rows: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    presolve: bool,
+) -> FloatArray | None:
+    """HiGHS on the nonzeros ``(row, column, value)`` in column-major order."""
+    import highspy
+
+    row, col, value = entries
+    n = cost.size
     lp: Any = highspy.HighsLp()
     lp.num_col_ = n
-    lp.num_row_ = a.shape[0]
+    lp.num_row_ = n_rows
     lp.col_cost_ = np.asarray(cost, dtype=float)
     lp.col_lower_ = np.clip(np.asarray(lower, dtype=float), -_INF, _INF)
     lp.col_upper_ = np.clip(np.asarray(upper, dtype=float), -_INF, _INF)
@@ -87,9 +128,10 @@ def solve_lp(
     lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
     lp.a_matrix_.start_ = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=n))])
     lp.a_matrix_.index_ = row.astype(np.int32)
-    lp.a_matrix_.value_ = a.T[col, row]
+    lp.a_matrix_.value_ = np.asarray(value, dtype=float)
     h = _solver()
     h.clearModel()
+    h.setOptionValue("presolve", "choose" if presolve else "off")
     h.passModel(lp)
     h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:

@@ -31,7 +31,7 @@ from .bounds import MAX_DURATION_S
 from .feasibility import POWERS, UnitRatios, unit_ratios
 from .ik import Branch
 from .limits import Limits
-from .lp import solve_lp
+from .lp import solve_lp_sparse
 from .path import PathProblem, PathSamples
 from .spans import SpanRatios, span_intervals, span_unit_ratios
 
@@ -199,11 +199,15 @@ GAIN_TOLERANCE = 1e-8
 CONVERGED_GAIN_S = 5e-5
 #: A step longer than this fraction of the trust radius is one the radius limits.
 INSIDE_TRUST = 0.9
+#: An accepted step the radius limited, that gained more than this fraction of the LP's
+#: prediction, doubles the radius.
+GROW_RATIO = 0.75
 #: Searches of other branches this much slower than the best one after a few iterations are
 #: given up (their rows differ, but a few iterations in, T is within ~0.5 % of its end).
 PRUNE_MARGIN = 0.03
-#: Accepted steps gaining less than this fraction of T, ``STALLS`` in a row, end the search.
-STALL_GAIN = 1e-5
+#: Accepted steps gaining less than this fraction of T, ``STALLS`` in a row, end the search
+#: (0.01 %: 0.8 ms of the paper's 7.8 s, a tenth of its control period).
+STALL_GAIN = 1e-4
 STALLS = 3
 
 
@@ -492,7 +496,7 @@ class _Search:
         jac = _jacobian(cur.grad[:, sel], row_interval[sel], colour, offsets, n_int)
         h_tight = h * cur.duration_s / h.sum()
         bound = np.full(n_int, self.trust)
-        dy = solve_lp(h_tight, jac, -log_d[sel], -bound, bound)
+        dy = solve_lp_sparse(h_tight, jac, -log_d[sel], -bound, bound)
         if dy is None:
             return None
         predicted = -float(h_tight @ dy)
@@ -511,7 +515,7 @@ class _Search:
         step = float(np.max(np.abs(self._dy)))
         if gain > 0.0:
             self.cur = trial
-            if gain > 0.5 * predicted and step > INSIDE_TRUST * self.trust:
+            if gain > GROW_RATIO * predicted and step > INSIDE_TRUST * self.trust:
                 self.trust *= 2.0
             elif gain < 0.25 * predicted:
                 self.trust *= 0.5
@@ -529,20 +533,23 @@ def _jacobian(
     colour: NDArray[np.int_],
     offsets: NDArray[np.int_] | None,
     n_int: int,
-) -> FloatArray:
-    """Dense (R, n-1) Jacobian of the rows from colour-direction differences (colors, R):
-    row r gets, for every interval within ``offsets`` of its own, its colour's difference."""
+) -> tuple[NDArray[np.int_], NDArray[np.int_], FloatArray]:
+    """Nonzeros ``(row, column, value)`` of the (R, n-1) Jacobian of the rows from
+    colour-direction differences (colors, R): row r gets, for every interval within
+    ``offsets`` of its own, its colour's difference (every interval when ``offsets`` is None,
+    each its own direction). Exact zeros are left out."""
     rows = grad.shape[1]
-    jac = np.zeros((rows, n_int))
-    if offsets is None:  # every interval its own direction
-        jac[:, :] = grad[colour, :].T
-        return jac
-    cols = row_interval[:, None] + offsets[None, :]
-    ok = (cols >= 0) & (cols < n_int)
+    if offsets is None:
+        cols = np.broadcast_to(np.arange(n_int)[None, :], (rows, n_int))
+        ok = np.ones(cols.shape, dtype=bool)
+    else:
+        cols = row_interval[:, None] + offsets[None, :]
+        ok = (cols >= 0) & (cols < n_int)
     r_idx = np.broadcast_to(np.arange(rows)[:, None], cols.shape)[ok]
     c_idx = cols[ok]
-    jac[r_idx, c_idx] = grad[colour[c_idx], r_idx]
-    return jac
+    value = grad[colour[c_idx], r_idx]
+    keep = value != 0.0
+    return r_idx[keep], c_idx[keep], value[keep]
 
 
 @dataclass(frozen=True)
