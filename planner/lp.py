@@ -21,6 +21,8 @@ _INF = 1e30
 _LOCK = threading.Lock()
 _LOCAL = threading.local()
 _BANNER_SHOWN = False
+#: HiGHS's default ``simplex_scale_strategy`` (2: forced equilibration); 0 turns scaling off.
+_DEFAULT_SCALE = 2
 
 
 def _solver() -> Any:
@@ -61,12 +63,14 @@ def solve_lp(
     b_eq: FloatArray | None = None,
     *,
     presolve: bool = True,
+    scale: bool = True,
 ) -> FloatArray | None:
     """``argmin cost . x`` s.t. ``a_ub x <= b_ub``, ``a_eq x = b_eq``, ``lower <= x <= upper``.
 
     ``a_ub`` (r, n) and ``a_eq`` (e, n) are dense (only their nonzeros reach the solver); bounds
     may be +-inf. ``presolve=False`` skips HiGHS's presolve (for dense programs it cannot
-    shrink, where it costs more than it saves). Returns x (n,), or None when HiGHS does not
+    shrink, where it costs more than it saves); ``scale=False`` its scaling of the simplex
+    (for programs whose rows are normalised already). Returns x (n,), or None when HiGHS does not
     report an optimum.
     """
     rows = [a_ub] if a_eq is None else [a_ub, a_eq]
@@ -78,8 +82,9 @@ def solve_lp(
         hi_rows = np.concatenate([hi_rows, b_eq])
     col, row = np.nonzero(a.T)  # column-major order of the nonzeros
     return _solve(
-        cost, (row, col, a.T[col, row]), a.shape[0], lo_rows, hi_rows, lower, upper, presolve
-    )
+        cost, (row, col, a.T[col, row]), a.shape[0], lo_rows, hi_rows, lower, upper, presolve,
+        scale,
+    )  # fmt: skip
 
 
 def solve_lp_sparse(
@@ -98,7 +103,7 @@ def solve_lp_sparse(
     order = np.lexsort((row, col))
     return _solve(
         cost, (row[order], col[order], value[order]), b_ub.size,
-        np.full(b_ub.size, -_INF), np.asarray(b_ub, dtype=float), lower, upper, presolve,
+        np.full(b_ub.size, -_INF), np.asarray(b_ub, dtype=float), lower, upper, presolve, True,
     )  # fmt: skip
 
 
@@ -111,6 +116,7 @@ def _solve(
     lower: FloatArray,
     upper: FloatArray,
     presolve: bool,
+    scale: bool,
 ) -> FloatArray | None:
     """HiGHS on the nonzeros ``(row, column, value)`` in column-major order."""
     import highspy
@@ -132,6 +138,7 @@ def _solve(
     h = _solver()
     h.clearModel()
     h.setOptionValue("presolve", "choose" if presolve else "off")
+    h.setOptionValue("simplex_scale_strategy", _DEFAULT_SCALE if scale else 0)
     h.passModel(lp)
     h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:

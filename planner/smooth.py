@@ -439,7 +439,7 @@ def _lp_step(
         [np.full(nf, -trust * RATIO_TRUST), np.zeros(2 * nc), [-MAX_SPEEDUP_PER_STEP]]
     )
     upper = np.concatenate([np.full(nf, trust * RATIO_TRUST), np.full(2 * nc, trust), [1.0]])
-    v = solve_lp(cost, a_ub, b_ub, lower, upper, a_eq, -e[0], presolve=False)
+    v = solve_lp(cost, a_ub, b_ub, lower, upper, a_eq, -e[0], presolve=False, scale=False)
     if v is None:
         return None
     x = np.clip(x0 + v[:nf], -LOG_RATIO_BOUND, LOG_RATIO_BOUND)
