@@ -322,21 +322,6 @@ def optimize_exact_branches(
             grad = (ld - log_d[:, None, :]) / FD_STEP
         return np.nan_to_num(grad, posinf=0.0, neginf=0.0)
 
-    def points(ys: list[FloatArray], which: list[int]) -> list[_Point]:
-        y = np.vstack(ys)
-        batch = np.concatenate([y[:, None, :], y[:, None, :] + directions[None]], axis=1)
-        rows_branches = [branches[i] for i in which for _ in range(spacing + 1)]
-        log_d, need, span, scales = _rows(evaluate, rows_branches, batch.reshape(-1, n_int))
-        log_d = log_d.reshape(len(ys), spacing + 1, -1)
-        with np.errstate(invalid="ignore"):
-            grad = (log_d[:, 1:] - log_d[:, :1]) / FD_STEP
-        grad = np.nan_to_num(grad, posinf=0.0, neginf=0.0)
-        need = need[:: spacing + 1]
-        return [
-            _Point(ys[j], float(need[j]), log_d[j, 0], grad[j], span, scales)
-            for j in range(len(ys))
-        ]
-
     y0 = np.log(starts)
     log_d0, t0, row_span, row_scale = _rows(evaluate, branches, y0)
     live = [i for i in range(len(branches)) if np.isfinite(t0[i]) and t0[i] < _BIG_S]
@@ -371,9 +356,17 @@ def optimize_exact_branches(
                 steps[i] = step
         if not steps:
             break
+        # the trials' rows first; the differences only of those accepted (a rejected
+        # trial's would be thrown away)
         which = list(steps)
-        trials = points([steps[i][0] for i in which], which)
-        for i, trial in zip(which, trials, strict=True):
+        y_trial = np.vstack([steps[i][0] for i in which])
+        log_d, need, _, _ = _rows(evaluate, [branches[i] for i in which], y_trial)
+        better = [j for j, i in enumerate(which) if state[i].cur.duration_s - need[j] > 0.0]
+        grads = np.zeros((len(which), spacing, log_d.shape[1]))
+        if better:
+            grads[better] = differences(y_trial[better], log_d[better], [which[j] for j in better])
+        for j, i in enumerate(which):
+            trial = _Point(y_trial[j], float(need[j]), log_d[j], grads[j], row_span, row_scale)
             state[i].update(trial, steps[i][1])
             best_so_far = min(best_so_far, state[i].cur.duration_s)
             if on_iteration is not None:

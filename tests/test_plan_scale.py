@@ -136,7 +136,8 @@ def test_coloured_differences_are_independent_of_the_path_length() -> None:
         result = optimize_exact(evaluate, scenario.ik_branch, starts, max_iterations=2)
         assert np.isfinite(result.duration_s)
         counts.append(result.evaluations)
-    # the start's rows (which give its least duration), their differences, then two iterations
+    # the start's rows (which give its least duration), their differences, then two accepted
+    # iterations (a rejected trial costs its rows only)
     assert counts[0] == counts[1] == 1 + COLOR_SPACING + 2 * (COLOR_SPACING + 1)
 
 
