@@ -95,3 +95,39 @@ def test_the_paper_plans_in_the_first_of_its_tied_branches_every_time() -> None:
             assert alone > first.least_feasible_time_s + TIE_S
         else:
             assert alone >= first.least_feasible_time_s - 1e-3
+
+
+def test_a_follower_whose_rows_part_is_searched_on_its_own(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Merged wrongly at the start (a shoulder+ branch behind a shoulder- one: their rows
+    differ), the follower is found apart at the lead's result and searched on its own."""
+    import planner.optimize as optimize
+
+    scenario = load_scenario("paper")
+    problem = _problem(scenario)
+    branches = [ALL_BRANCHES[5], ALL_BRANCHES[1]]
+    starts = np.repeat(start_ratios(problem, scenario.limits)[1:2], 2, axis=0)
+    real = optimize._same_searches
+    calls = []
+
+    def merge_all_at_first(*args):  # type: ignore[no-untyped-def]
+        calls.append(args)
+        if len(calls) == 1:
+            return {args[-1][0]: list(args[-1])}
+        return real(*args)
+
+    monkeypatch.setattr(optimize, "_same_searches", merge_all_at_first)
+    merged = optimize_exact_branches(
+        Evaluator(problem, scenario.limits, "exact"), branches, starts, max_iterations=8
+    )
+    monkeypatch.setattr(optimize, "_same_searches", real)
+    alone = optimize_exact_branches(
+        Evaluator(problem, scenario.limits, "exact"), branches[1:], starts[1:], max_iterations=8
+    )[0]
+    check = Evaluator(problem, scenario.limits, "exact")
+    for r in merged:
+        t = float(check(r.ratios[None, :], [r.branch]).min_duration()[0])
+        assert abs(t - r.duration_s) <= 1e-9 * t
+    follower = merged[1]
+    at_lead = float(check(merged[0].ratios[None, :], [follower.branch]).min_duration()[0])
+    assert follower.duration_s < at_lead  # its own search went on from the lead's result
+    assert follower.duration_s <= alone.duration_s * 1.005
