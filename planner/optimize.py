@@ -13,7 +13,9 @@ measure the true least duration of the new ratios, accept or shrink. The gradien
 forward differences in :data:`COLOR_SPACING` + 1 batched path evaluations whatever the number
 of intervals: intervals that far apart are perturbed together (graph colouring of the banded
 Jacobian). An accepted point is rescaled to its least feasible duration, so every iterate is
-a feasible path. Every start given is searched; the best is kept.
+a feasible path. Every start given is searched (starts whose searches cannot differ, e.g.
+IK branches with the same binding rows, once: :func:`optimize_exact_branches`); the best is
+kept, ties within :data:`TIE_S` going to the first in the caller's order (:func:`best_result`).
 
 ``ga``: the paper's genetic algorithm over the interval durations in seconds, fitness = sum of
 intervals + penalty when infeasible; a whole generation is evaluated in one batched call.
