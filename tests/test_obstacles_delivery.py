@@ -16,6 +16,8 @@ from drivers.stream.program_upload import send_script
 from drivers.wire.mcap_reader import read_commands, read_messages
 from drivers.wire.mcap_records import EVENTS_TOPIC
 from planner.collision import ClearanceViolated
+from planner.plan import candidate_branches
+from planner.scenario import load_scenario
 from planner.trajectory import Trajectory
 from tests.mockproc import TIMEOUT_UNIT_S, dashboard_command, running_mock
 from urtraj.cli import main
@@ -23,17 +25,26 @@ from urtraj.sidecar import read_sidecar, sidecar_path
 from urtraj.trajectory_files import load_trajectory
 
 CELL = Path(__file__).parent.parent / "planner" / "scenarios" / "paper-cell.toml"
+PAPER = CELL.with_name("paper.toml")
 
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """paper-cell planned (collision-free) and paper planned (collides in that cell), each
-    exported as a servoj program."""
+    exported as a servoj program. paper is planned on the arm configuration of the cell (the
+    branch of its start configuration): on its own it takes the first of its tied shoulder-
+    branches (planner.plan.branch_preference), an elbow+ one that the cell was not laid out
+    around."""
     root = tmp_path_factory.mktemp("cell")
+    branch = candidate_branches(load_scenario("paper-cell"))[0].index
+    paper = root / "paper.toml"
+    paper.write_text(
+        PAPER.read_text().replace('model = "ur5"', f'model = "ur5"\nik_branch = {branch}', 1)
+    )
     out = {}
-    for name in ("paper-cell", "paper"):
+    for name, source in (("paper-cell", "paper-cell"), ("paper", str(paper))):
         csv = root / f"{name}.csv"
-        assert main(["plan", name, "--out", str(csv), "--quiet"]) == 0
+        assert main(["plan", source, "--out", str(csv), "--quiet"]) == 0
         prog = root / f"{name}.script"
         assert (
             main(["export", "urscript", str(csv), "--controller", "cb3", "--out", str(prog)]) == 0
