@@ -43,7 +43,7 @@ from .optimize import (
 from .options import OPTIMIZERS, PlanOptions, spline_degree, spline_extra_knots
 from .path import PathProblem, check_key_poses, problem_for_scenario, sample_parameters
 from .result import ConstraintReport, PlanResult
-from .safety import CONSTRAINT_AXES, describe_safety_limit
+from .safety import CONSTRAINT_AXES, describe_safety_limit, elbow_position_velocity
 from .scenario import Scenario
 from .smooth import SmoothSettings, optimize_smooth
 from .smooth_terms import corridor_distance_m, fit_control_points
@@ -111,25 +111,38 @@ def candidate_branches(scenario: Scenario) -> list[Branch]:
     return out
 
 
+#: Elbow heights (m) closer than this count as equal when ties are broken by the posture.
+ELBOW_HEIGHT_TIE_M = 1e-3
+
+
 def branch_preference(scenario: Scenario, branches: list[Branch]) -> list[Branch]:
     """``branches`` in the order that breaks ties between equally fast ones
-    (:data:`planner.optimize.TIE_S`): nearest first to the scenario's start configuration
-    (largest wrapped joint difference of the branch's IK solution at the first key pose, rad)
-    when it has one, and in the IK branch table's order (:data:`planner.ik.ALL_BRANCHES`,
-    index 0..7) otherwise and among equally near ones."""
-    table = sorted(branches, key=lambda b: b.index)
-    start = scenario.start_configuration_rad
-    if start is None:
-        return table
-    first = pose_rotvec_to_matrix(scenario.key_poses[0])
+    (:data:`planner.optimize.TIE_S`).
 
-    def distance(b: Branch) -> float:
-        q = ik_branch(scenario.robot, first, b)
+    With a start configuration: nearest first to it (largest wrapped joint difference of the
+    branch's IK solution at the first key pose, rad). Without one: the highest elbow (origin
+    of DH frame 2, base z) at the first key pose first, the posture a table-mounted arm works
+    in and the pendant's usual one, so that a tie never sends the upper arm below the base
+    when an elbow-up plan is as fast; heights within :data:`ELBOW_HEIGHT_TIE_M` are equal.
+    Then, and among equal ones, the IK branch table's order (index 0..7).
+    """
+    table = sorted(branches, key=lambda b: b.index)
+    first = pose_rotvec_to_matrix(scenario.key_poses[0])
+    robot = scenario.robot
+    solutions = {b.index: ik_branch(robot, first, b) for b in table}
+    start = scenario.start_configuration_rad
+
+    def key(b: Branch) -> float:
+        q = solutions[b.index]
         if not np.all(np.isfinite(q)):
             return math.inf
-        return float(np.max(np.abs((q - start + np.pi) % (2 * np.pi) - np.pi)))
+        if start is not None:
+            return float(np.max(np.abs((q - start + np.pi) % (2 * np.pi) - np.pi)))
+        elbow, _ = elbow_position_velocity(robot.d, robot.a, robot.alpha, robot.theta_offset, q,
+                                           np.zeros(6))  # fmt: skip
+        return -round(float(elbow[2]) / ELBOW_HEIGHT_TIE_M)
 
-    return sorted(table, key=distance)
+    return sorted(table, key=key)
 
 
 class _Stage:

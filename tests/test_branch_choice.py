@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 
 from planner.ik import ALL_BRANCHES, ik_branch
+from planner.kinematics import frame_chain
 from planner.optimize import (
     TIE_S,
     Evaluator,
@@ -68,10 +69,18 @@ def test_searches_with_the_same_rows_run_once_and_each_result_is_its_own_branch(
     assert best_result(reverse).branch == SHOULDER_MINUS[-1]
 
 
-def test_branch_preference_is_the_table_order_or_nearest_the_start_configuration() -> None:
+def test_branch_preference_is_the_highest_elbow_or_nearest_the_start_configuration() -> None:
     scenario = load_scenario("paper")
     branches = [ALL_BRANCHES[i] for i in (7, 2, 5, 0)]
-    assert [b.index for b in branch_preference(scenario, branches)] == [0, 2, 5, 7]
+    order = branch_preference(scenario, branches)
+    # the elbow (origin of DH frame 2) from the frame chain, an independent path to it
+    first_pose = pose_rotvec_to_matrix(scenario.key_poses[0])
+    heights = [frame_chain(scenario.robot, ik_branch(scenario.robot, first_pose, b))[2, 2, 3]
+               for b in order]  # fmt: skip
+    assert all(a >= b - 1e-3 for a, b in zip(heights, heights[1:], strict=False)), heights
+    # the paper's first pose: branches 0 and 7 put the elbow 484 mm up, 2 and 5 456 mm; the
+    # equal heights go in the table's order
+    assert [b.index for b in order] == [0, 7, 2, 5]
     first = pose_rotvec_to_matrix(scenario.key_poses[0])
     q = {b.index: ik_branch(scenario.robot, first, b) for b in ALL_BRANCHES}
     start = q[5] + 1e-4
@@ -86,15 +95,16 @@ def test_the_paper_plans_in_the_first_of_its_tied_branches_every_time() -> None:
     first, second = plan(scenario), plan(scenario)
     assert first.branch == second.branch
     assert first.total_time_s == second.total_time_s
-    # planned alone, no branch before the chosen one in the table gets within TIE_S of it,
-    # and none after it is faster by a millisecond (the optimizer's own convergence)
-    chosen = first.branch.index
-    for b in ALL_BRANCHES:
+    # planned alone, no branch preferred to the chosen one gets within TIE_S of it, and none
+    # after it is faster by a millisecond (the optimizer's own convergence)
+    order = branch_preference(scenario, list(ALL_BRANCHES))
+    chosen = order.index(first.branch)
+    for rank, b in enumerate(order):
         alone = plan(replace(scenario, ik_branch=b)).least_feasible_time_s
-        if b.index < chosen:
-            assert alone > first.least_feasible_time_s + TIE_S
+        if rank < chosen:
+            assert alone > first.least_feasible_time_s + TIE_S, b
         else:
-            assert alone >= first.least_feasible_time_s - 1e-3
+            assert alone >= first.least_feasible_time_s - 1e-3, b
 
 
 def test_a_follower_whose_rows_part_is_searched_on_its_own(monkeypatch) -> None:  # type: ignore[no-untyped-def]

@@ -32,9 +32,8 @@ PAPER = CELL.with_name("paper.toml")
 def planned(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """paper-cell planned (collision-free) and paper planned (collides in that cell), each
     exported as a servoj program. paper is planned on the arm configuration of the cell (the
-    branch of its start configuration): on its own it takes the first of its tied shoulder-
-    branches (planner.plan.branch_preference), an elbow+ one that the cell was not laid out
-    around."""
+    branch of its start configuration), which the cell was laid out around, whatever branch
+    paper takes on its own among its tied ones (planner.plan.branch_preference)."""
     root = tmp_path_factory.mktemp("cell")
     branch = candidate_branches(load_scenario("paper-cell"))[0].index
     paper = root / "paper.toml"
