@@ -40,7 +40,6 @@ from planner.collision import CollisionModel
 from planner.controllers import ControllerGeneration
 from planner.errors import PlannerError
 from planner.ik import ik_nearest
-from planner.kinematics import frame_chain
 from planner.robot import RobotModel
 from planner.so3 import matrix_to_rotvec, pose_rotvec_to_matrix
 
@@ -105,20 +104,21 @@ def arm_pose(
     The planner's forward kinematics (its DH chain in floats, :mod:`mocks.fast_kinematics`),
     one frame chain for all three, times ``tcp_in_flange``
     (4, 4) when given (the TCP set by ``setTcp``); the rotation vector from pinocchio's
-    ``log3`` (~1 us) except near pi, where the planner's convention for the ambiguous sign is
-    used, so poses equal :func:`planner.kinematics.tcp_pose_rotvec`.
+    ``log3`` (~1 us) except near pi, where the planner's own logarithm
+    (:func:`planner.so3.matrix_to_rotvec`, scalar) picks the sign of the ambiguous half turn
+    from the same matrix: the pose equals :func:`planner.kinematics.tcp_pose_rotvec` within
+    1e-12, with its sign, also at the tool-down poses UR arms mostly work in
+    (``tests/test_mock_fast_kinematics.py``). The planner's vectorized chain is not used per
+    tick: for one joint vector it costs ~100 us, a twentieth of the 2 ms tick.
     """
     transform, elbow = flange_and_elbow(robot, np.asarray(q, dtype=float).tolist())
     if tcp_in_flange is not None:
         transform = transform @ tcp_in_flange
     rot = transform[:3, :3]
-    if np.trace(rot) > NEAR_PI_TRACE:
+    if rot[0, 0] + rot[1, 1] + rot[2, 2] > NEAR_PI_TRACE:
         rotvec = np.asarray(pin.log3(rot))
-    else:  # the sign of a rotation by ~pi flips with the last ulp: the planner's own chain
-        chain = frame_chain(robot, q)
-        transform = chain[6] if tcp_in_flange is None else chain[6] @ tcp_in_flange
-        elbow = chain[2, :3, 3].copy()
-        rotvec = matrix_to_rotvec(transform[:3, :3])
+    else:  # a rotation by ~pi: r and -r are one rotation; the planner's convention picks one
+        rotvec = matrix_to_rotvec(rot)
     return transform, np.concatenate([transform[:3, 3], rotvec]), elbow
 
 

@@ -37,14 +37,29 @@ def test_float_chain_equals_frame_chain(name: str) -> None:
 
 @pytest.mark.parametrize("name", sorted(ROBOTS))
 def test_poses_near_a_half_turn_keep_the_planners_sign(name: str) -> None:
-    """A rotation by pi has two rotation vectors; the one reported is the planner's, exactly
-    (the home pose of the mock is such a pose: the tool points down)."""
-    from mocks.controller import HOME_Q_RAD
+    """A rotation by pi has two rotation vectors; the one reported is the planner's: at the
+    home pose (the tool points down), near it, and at random poses with joint 5 at +-pi/2 and
+    joints 2-4 summing to -pi/2 (at -pi/2 the tool points down: a half turn to the last ulp,
+    whose sign is the ulps' choice). Position within 1e-12 m; the rotation vector within
+    1e-10 rad: the transforms agree to 1e-15, and the logarithm at a half turn amplifies that
+    to ~2e-11 (measured on 27,000 tool-down poses, none with the other sign)."""
+    from mocks.controller import HOME_Q_RAD, NEAR_PI_TRACE
 
     robot = ROBOTS[name]
     rng = np.random.default_rng(RNG_SEED)
-    for q in [np.array(HOME_Q_RAD), *(np.array(HOME_Q_RAD) + rng.normal(0, 1e-9, (20, 6)))]:
-        np.testing.assert_array_equal(arm_pose(robot, q)[1], tcp_pose_rotvec(robot, q))
+    home = np.array(HOME_Q_RAD)
+    tool_down = rng.uniform(-np.pi, np.pi, size=(400, 6))
+    tool_down[:, 4] = rng.choice([-np.pi / 2, np.pi / 2], size=400)
+    tool_down[:, 3] = -np.pi / 2 - tool_down[:, 1] - tool_down[:, 2]
+    poses = [home, *(home + rng.normal(0, 1e-9, (20, 6))), *tool_down]
+    reference = tcp_pose_rotvec(robot, np.array(poses))
+    half_turns = 0
+    for q, expected in zip(poses, reference, strict=True):
+        transform, pose, _ = arm_pose(robot, q)
+        half_turns += np.trace(transform[:3, :3]) <= NEAR_PI_TRACE
+        np.testing.assert_allclose(pose[:3], expected[:3], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(pose[3:], expected[3:], rtol=0, atol=1e-10)
+    assert half_turns > len(poses) // 2  # joint 5 at -pi/2: the tool points down, a half turn
 
 
 def test_tracking_ik_follows_the_nearest_branch_and_falls_back() -> None:
