@@ -7,7 +7,12 @@ counts and the servoJ inter-arrival p50/p99 measured by the mock (arrival times 
 recording)::
 
     python benchmarks/mock_servoj.py [--controller e-series] [--duration-s 10] [--host 127.0.0.2]
-        [--record-state-every N]
+        [--record-state-every N] [--runs N]
+
+The mock's CPU is its process's user + system time (``/proc/PID/stat``, every thread) over the
+run's wall time, in % of one core; each run also prints the load average (the machine may be
+shared: compare figures taken at similar load). ``--runs N`` repeats the whole measurement
+with a fresh mock and ends with the medians.
 
 ``--client-only --host H --out sent.json`` runs just the client against a mock that is
 already running (the test suite uses this to stream to two mocks at once) and writes the
@@ -91,6 +96,14 @@ def _percentiles(values_ms: np.ndarray) -> str:
 
 
 def benchmark(controller: str, duration_s: float, host: str, state_every: int = 1) -> int:
+    """One run: a fresh mock, the stream, the figures; 0 when every setpoint was recorded."""
+    return _run_once(controller, duration_s, host, state_every)[0]
+
+
+def _run_once(
+    controller: str, duration_s: float, host: str, state_every: int
+) -> tuple[int, float, float]:
+    """(exit code, mock CPU in % of one core, servoJ inter-arrival p99 in ms) of one run."""
     sys.path.insert(0, str(REPO_ROOT))
     from drivers.wire.mcap_reader import read_commands
 
@@ -104,7 +117,7 @@ def benchmark(controller: str, duration_s: float, host: str, state_every: int = 
             ready = mock.stdout.readline() if mock.stdout else ""
             if "ready" not in ready:
                 print("mock did not start", file=sys.stderr)
-                return 1
+                return 1, math.nan, math.nan
             cpu0, wall0 = _cpu_s(mock.pid), time.monotonic()
             result = stream(host, controller, duration_s)
             cpu = (_cpu_s(mock.pid) - cpu0) / (time.monotonic() - wall0)
@@ -112,6 +125,7 @@ def benchmark(controller: str, duration_s: float, host: str, state_every: int = 
             mock.terminate()
             mock.wait(10)
         servoj = [c for c in read_commands(record) if c.command == "servoJ"]
+    load = " ".join(Path("/proc/loadavg").read_text().split()[:3])
     sent = result["sent"]
     identical = [tuple(c.q_rad) for c in servoj] == [tuple(q) for q in sent]  # type: ignore[union-attr]
     arrivals_ms = np.diff([c.arrival_ns for c in servoj]) / 1e6
@@ -121,8 +135,9 @@ def benchmark(controller: str, duration_s: float, host: str, state_every: int = 
     print(f"mock inter-arrival: {_percentiles(arrivals_ms)}")
     print(f"client send interval: {_percentiles(np.array(result['client_send_interval_ms']))}")
     print(f"mock CPU: {100 * cpu:.1f}% of one core (control + receive client connected, "
-          f"state recorded every {state_every} tick(s))")  # fmt: skip
-    return 0 if identical else 1
+          f"state recorded every {state_every} tick(s)); load average {load}")  # fmt: skip
+    p99 = float(np.percentile(arrivals_ms, 99))
+    return (0 if identical else 1), 100 * cpu, p99
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -131,11 +146,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration-s", type=float, default=10.0)
     parser.add_argument("--host", default="127.0.0.2")
     parser.add_argument("--record-state-every", type=int, default=1, metavar="N")
+    parser.add_argument(
+        "--runs",
+        type=int,
+        default=1,
+        metavar="N",
+        help="repeat the measurement N times and print the medians",
+    )
     parser.add_argument("--client-only", action="store_true")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     if not args.client_only:
-        return benchmark(args.controller, args.duration_s, args.host, args.record_state_every)
+        runs = [_run_once(args.controller, args.duration_s, args.host, args.record_state_every)
+                for _ in range(max(1, args.runs))]  # fmt: skip
+        if len(runs) > 1:
+            cpus, p99s = [r[1] for r in runs], [r[2] for r in runs]
+            print(
+                f"median of {len(runs)} runs: mock CPU {np.median(cpus):.1f}% of one core "
+                f"(min {min(cpus):.1f}, max {max(cpus):.1f}), inter-arrival p99 "
+                f"{np.median(p99s):.3f} ms (min {min(p99s):.3f}, max {max(p99s):.3f})"
+            )
+        return max(r[0] for r in runs)
     result = stream(args.host, args.controller, args.duration_s)
     text = json.dumps(result)
     if args.out is None:

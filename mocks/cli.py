@@ -230,8 +230,9 @@ async def _serve_with(
     loop.add_signal_handler(signal.SIGHUP, runtime.drop_connections)
     # SIGUSR2 raises a protective stop, whatever is running (fault tests)
     loop.add_signal_handler(
-        signal.SIGUSR2, runtime.controller.protective_stop, "test trigger (SIGUSR2)"
-    )
+        signal.SIGUSR2, runtime.call_locked, runtime.controller.protective_stop,
+        "test trigger (SIGUSR2)",
+    )  # fmt: skip
     tasks: list[asyncio.Task[None]] = []
     try:
         try:

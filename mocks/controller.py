@@ -131,12 +131,42 @@ def flange_pose(
     return transform, pose
 
 
+SMALL_TURN_TRACE = 2.9
+"""Above this trace of the relative rotation (a turn below ~0.32 rad) :func:`twist_between`
+takes the logarithm in floats; larger turns (a TCP change between two ticks) use pinocchio's."""
+
+
 def twist_between(t_prev: FloatArray, t_next: FloatArray, dt_s: float) -> FloatArray:
-    """Mean twist ``[v; w]`` (m/s, rad/s, base frame), (6,), moving ``t_prev`` to ``t_next``."""
-    v = (t_next[:3, 3] - t_prev[:3, 3]) / dt_s
-    r_prev = t_prev[:3, :3]
-    w = r_prev @ np.asarray(pin.log3(r_prev.T @ t_next[:3, :3])) / dt_s
-    return np.concatenate([v, w])
+    """Mean twist ``[v; w]`` (m/s, rad/s, base frame), (6,), moving ``t_prev`` to ``t_next``.
+
+    ``w = R_prev log(R_prev^T R_next) / dt``. One tick turns the tool by far less than
+    0.3 rad, so the relative rotation and its logarithm (``theta / (2 sin theta)`` times its
+    antisymmetric part, the series below 1e-6 rad) are taken in floats, a few us instead of a
+    dozen numpy calls; equal to pinocchio's ``log3`` within 1e-12 rad per tick
+    (``tests/test_mock_fast_kinematics.py``).
+    """
+    (a00, a01, a02, ax), (a10, a11, a12, ay), (a20, a21, a22, az), _ = t_prev.tolist()
+    (b00, b01, b02, bx), (b10, b11, b12, by), (b20, b21, b22, bz), _ = t_next.tolist()
+    # M = R_prev^T R_next
+    m00 = a00 * b00 + a10 * b10 + a20 * b20
+    m11 = a01 * b01 + a11 * b11 + a21 * b21
+    m22 = a02 * b02 + a12 * b12 + a22 * b22
+    trace = m00 + m11 + m22
+    if trace < SMALL_TURN_TRACE:
+        r_prev = t_prev[:3, :3]
+        w = r_prev @ np.asarray(pin.log3(r_prev.T @ t_next[:3, :3])) / dt_s
+        return np.array([(bx - ax) / dt_s, (by - ay) / dt_s, (bz - az) / dt_s, *w.tolist()])
+    m01, m02 = a00 * b01 + a10 * b11 + a20 * b21, a00 * b02 + a10 * b12 + a20 * b22
+    m10, m12 = a01 * b00 + a11 * b10 + a21 * b20, a01 * b02 + a11 * b12 + a21 * b22
+    m20, m21 = a02 * b00 + a12 * b10 + a22 * b20, a02 * b01 + a12 * b11 + a22 * b21
+    vx, vy, vz = m21 - m12, m02 - m20, m10 - m01
+    theta = math.atan2(0.5 * math.sqrt(vx * vx + vy * vy + vz * vz), (trace - 1.0) / 2.0)
+    k = 0.5 * (1.0 + theta * theta / 6.0) if theta < 1e-6 else theta / (2.0 * math.sin(theta))
+    k /= dt_s
+    lx, ly, lz = k * vx, k * vy, k * vz  # the turn in the previous tool frame, rad/s
+    return np.array([(bx - ax) / dt_s, (by - ay) / dt_s, (bz - az) / dt_s,
+                     a00 * lx + a01 * ly + a02 * lz, a10 * lx + a11 * ly + a12 * lz,
+                     a20 * lx + a21 * ly + a22 * lz])  # fmt: skip
 
 
 class Motion(Protocol):
@@ -523,7 +553,7 @@ class Controller:
                 q_new = q_prev
             if self.motion is None:
                 pass
-            elif not np.all(np.isfinite(q_new)):
+            elif not np.isfinite(q_new).all():
                 self.protective_stop("non-finite joint target")
                 q_new = q_prev
             else:  # the one safety check every new target passes, whatever its source
@@ -547,7 +577,7 @@ class Controller:
         else:
             self.target_qd = np.zeros(6)
         self.target_qdd = (self.target_qd - qd_prev) / self.dt_s
-        self.still_ticks = 0 if np.any(self.target_qd) else self.still_ticks + 1
+        self.still_ticks = 0 if self.target_qd.any() else self.still_ticks + 1
         self._publish()
 
     def place_at(self, q_rad: FloatArray) -> None:

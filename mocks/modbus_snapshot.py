@@ -18,12 +18,13 @@ LISTEN_TIMEOUT_S = 5.0
 def snapshot(runtime: MockRuntime) -> ModbusSnapshot:
     """The controller's current joints (rad, rad/s), TCP pose (m, rad) and robot mode."""
     c = runtime.controller
-    return ModbusSnapshot(
-        q_rad=tuple(c.actual_q.tolist()),
-        qd_rad_s=tuple(c.actual_qd.tolist()),
-        tcp_pose_rotvec=tuple(c.tcp_pose.tolist()),
-        robot_mode=int(c.robot_mode),
-    )
+    with runtime.lock:  # one tick's values, not a mix of two (the tick runs in its thread)
+        return ModbusSnapshot(
+            q_rad=tuple(c.actual_q.tolist()),
+            qd_rad_s=tuple(c.actual_qd.tolist()),
+            tcp_pose_rotvec=tuple(c.tcp_pose.tolist()),
+            robot_mode=int(c.robot_mode),
+        )
 
 
 async def modbus_task(runtime: MockRuntime, host: str, port: int) -> asyncio.Task[None]:

@@ -1,17 +1,25 @@
-"""The running mock: one asyncio loop with the servers and the real-time control tick.
+"""The running mock: an asyncio loop with the servers, and a tick thread for the control tick.
 
 :class:`MockRuntime` owns the :class:`~mocks.controller.Controller`, binds the standard UR ports
 on one loopback address and ticks the controller at its control rate (8 ms CB3, 2 ms
-e-Series). Ticks are scheduled on absolute monotonic deadlines; a tick that is late (the
-event loop sleeps with about 1 ms resolution) runs as soon as possible and the schedule catches
-up, so the controller time never drifts from the wall clock. After each tick every started RTDE
-connection whose output is due gets one data package.
+e-Series) in a thread of its own. The thread sleeps to absolute monotonic deadlines
+(``time.sleep``, tens of microseconds late, where the event loop's timers wake up to 1 ms
+late); a tick that is late runs as soon as possible and the schedule catches up, so the
+controller time never drifts from the wall clock. After each tick the same thread writes every
+started RTDE connection's due data package straight to its socket
+(:class:`mocks.servers.DirectSender`): an idle mock wakes once a tick, a streaming one once a
+tick plus once per input package, and the event loop only serves sockets.
+
+One lock (:attr:`MockRuntime.lock`) serializes the tick thread and the event loop's callbacks,
+so a tick sees every input package either entirely or not at all, as before.
 """
 
 from __future__ import annotations
 
 import asyncio
 import functools
+import logging
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -50,6 +58,9 @@ MAX_STORED_PROGRAMS = 64
 """Programs (other than ur_rtde's script) kept in memory, newest last, as ``(port, source)``."""
 MAX_CATCH_UP_TICKS = 50
 """When the loop stalls longer than this many ticks, the missed ticks are skipped, not replayed."""
+TICK_THREAD_JOIN_S = 5.0
+"""Longest wait for the tick thread to end once asked (it sleeps at most one period), s."""
+LOG = logging.getLogger("urtraj.mock")
 
 
 @dataclass(frozen=True)
@@ -89,6 +100,8 @@ class MockRuntime:
         self.script: UrRtdeControlScript | None = None
         self.program_runner: Callable[[str, int], bool] | None = self._run_with_interpreter
         self.save_programs_dir: Path | None = None
+        self.lock = threading.RLock()
+        """Serializes the tick thread and the event loop's callbacks (see the module doc)."""
         self.stop_event = asyncio.Event()
         self.stop_reason = ""
         self._next_connection_id = 1
@@ -118,9 +131,10 @@ class MockRuntime:
         frame = message.pack()
 
         def send() -> None:
-            for conn in list(self.rtde_connections):
-                if conn.conn.started:
-                    conn.send(frame)
+            with self.lock:
+                for conn in list(self.rtde_connections):
+                    if conn.conn.started:
+                        conn.send(frame)
 
         self._loop.call_soon_threadsafe(send)
 
@@ -226,6 +240,11 @@ class MockRuntime:
         program.start()
         return True
 
+    def call_locked(self, function: Callable[..., object], *args: object) -> None:
+        """``function(*args)`` under :attr:`lock` (signal handlers that act on the controller)."""
+        with self.lock:
+            function(*args)
+
     def request_stop(self, reason: str) -> None:
         self.stop_reason = self.stop_reason or reason
         self.stop_event.set()
@@ -246,17 +265,24 @@ class MockRuntime:
             return
         roles = roles_of_ports(self._ports.script)
         state = realtime = b""
+        writes: list[tuple[ScriptProtocol, bytes]] = []
         for conn in list(self.script_connections):
             role = roles.get(conn.port)
             if role == "realtime" and out.realtime_layout is not None and conn.accepts_state():
                 realtime = realtime or out.realtime_packet()
-                conn.send_state(realtime)
+                writes.append((conn, realtime))
             elif role in ("primary", "secondary") and state_due and conn.accepts_state():
                 state = state or out.state_message()
-                conn.send_state(state)
+                writes.append((conn, state))
+        if writes and self._loop is not None:  # asyncio transports: written by the loop
+            self._loop.call_soon_threadsafe(_write_states, writes)
 
     def drop_connections(self) -> None:
         """Abort every client socket (emulates a network loss)."""
+        with self.lock:
+            self._drop_connections()
+
+    def _drop_connections(self) -> None:
         for group in (self.rtde_connections, self.dashboard_connections, self.script_connections):
             for conn in list(group):
                 conn.drop()  # type: ignore[attr-defined]
@@ -270,8 +296,9 @@ class MockRuntime:
         """
         for server in self._servers:
             server.close()
-        self.drop_connections()
-        self.controller.stop_program("controller restart", decelerate=False)
+        with self.lock:
+            self._drop_connections()
+            self.controller.stop_program("controller restart", decelerate=False)
         for server in self._servers:
             await server.wait_closed()
         self._servers.clear()
@@ -301,31 +328,51 @@ class MockRuntime:
             self._servers.append(await loop.create_server(factory, host, port))
 
     async def run_ticks(self) -> None:
-        """Tick the controller on its schedule until :attr:`stop_event` is set.
+        """Tick the controller on its schedule (in the tick thread) until :attr:`stop_event`
+        is set or this coroutine is cancelled; an exception in a tick ends it with that
+        exception (the CLI then stops the mock: "control loop failed")."""
+        loop = asyncio.get_running_loop()
+        failed: asyncio.Future[None] = loop.create_future()
+        halt = threading.Event()
 
-        Every iteration gives the event loop a turn, also when ticks run late, so the servers,
-        signals and the stop request are served whatever the controller is doing.
-        """
-        c = self.controller
-        period_ns = round(c.dt_s * 1e9)
+        def report(exc: BaseException) -> None:
+            if not failed.done():
+                failed.set_exception(exc)
+
+        def run() -> None:
+            try:
+                self._tick_loop(halt)
+            except Exception as exc:  # noqa: BLE001 (re-raised by run_ticks below)
+                LOG.debug("tick thread failed", exc_info=exc)
+                loop.call_soon_threadsafe(report, exc)
+
+        thread = threading.Thread(target=run, name="mock-tick", daemon=True)
+        stopped = asyncio.ensure_future(self.stop_event.wait())
+        thread.start()
+        try:
+            await asyncio.wait((failed, stopped), return_when=asyncio.FIRST_COMPLETED)
+            if failed.done():
+                failed.result()
+        finally:
+            halt.set()
+            stopped.cancel()
+            await loop.run_in_executor(None, thread.join, TICK_THREAD_JOIN_S)
+
+    def _tick_loop(self, halt: threading.Event) -> None:
+        """The tick thread: sleep to each absolute deadline, tick under :attr:`lock`."""
+        period_ns = round(self.controller.dt_s * 1e9)
         deadline = time.monotonic_ns() + period_ns
-        yielded = True
-        while not self.stop_event.is_set():
+        while not halt.is_set():
             now = time.monotonic_ns()
             if now < deadline:
-                await asyncio.sleep((deadline - now) / 1e9)
-                yielded = True
+                time.sleep((deadline - now) / 1e9)
                 continue
-            if not yielded:  # behind schedule: still give the servers and signals a turn
-                await asyncio.sleep(0)
-                if self.stop_event.is_set():
-                    break
-            yielded = False
-            if now - deadline > MAX_CATCH_UP_TICKS * period_ns:
-                missed = (now - deadline) // period_ns
-                self.journal.event("tick_overrun", f"skipped {missed} control ticks")
-                deadline += missed * period_ns
-            self._tick_once(deadline, period_ns)
+            with self.lock:
+                if now - deadline > MAX_CATCH_UP_TICKS * period_ns:
+                    missed = (now - deadline) // period_ns
+                    self.journal.event("tick_overrun", f"skipped {missed} control ticks")
+                    deadline += missed * period_ns
+                self._tick_once(deadline, period_ns)
             deadline += period_ns
 
     def _tick_once(self, deadline_ns: int, period_ns: int) -> None:
@@ -345,7 +392,8 @@ class MockRuntime:
 
     async def close(self) -> None:
         """Stop the program, close every server and client socket."""
-        self.controller.stop_program("mock shutting down", decelerate=False)
+        with self.lock:
+            self.controller.stop_program("mock shutting down", decelerate=False)
         for server in self._servers:
             server.close()
         for group in (self.rtde_connections, self.dashboard_connections, self.script_connections):
@@ -355,3 +403,9 @@ class MockRuntime:
         for server in self._servers:
             await server.wait_closed()
         self._servers.clear()
+
+
+def _write_states(writes: list[tuple[ScriptProtocol, bytes]]) -> None:
+    """Write script-port state messages (the event loop's thread: asyncio transports)."""
+    for conn, message in writes:
+        conn.send_state(message)

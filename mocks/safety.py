@@ -277,7 +277,7 @@ class MotionSafety:
         arrived).
         """
         last = self._servo.last_setpoint
-        if servoing and last is not None and np.array_equal(q_rad, last):
+        if servoing and last is not None and bool((q_rad == last).all()):
             return None  # range, speed and acceleration were checked when it arrived
         violation = self.limits.position_violation(q_rad)
         if violation is not None:

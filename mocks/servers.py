@@ -8,7 +8,9 @@ practice :class:`mocks.runtime.MockRuntime`) applies what they decode to the con
 from __future__ import annotations
 
 import asyncio
+import os
 import socket
+import threading
 import time
 from collections.abc import Mapping
 from typing import Protocol
@@ -42,6 +44,9 @@ class ServerHost(Protocol):
     controller: Controller
     journal: MockJournal
     dashboard: Dashboard
+    lock: threading.RLock
+    """Held by whoever changes the controller or the connection sets: the tick thread for a
+    tick, the adapters below for each callback (the event loop's thread)."""
     ownership: InputOwnership
     rtde_connections: set[RtdeProtocol]
     dashboard_connections: set[DashboardProtocol]
@@ -117,7 +122,91 @@ class BoundedSender:
         return None
 
 
-class RtdeProtocol(BoundedSender, asyncio.Protocol):
+class DirectSender:
+    """Writes to one client from any thread: the tick thread's output packages, the event
+    loop's replies; drops the client when it stops reading (bounded buffers).
+
+    Bytes go to the socket with a non-blocking ``send`` on its descriptor, in order, under one
+    lock: no event-loop wake-up per package. What the kernel does not take waits in a backlog
+    that the next send (or :meth:`flush`, every control tick) retries; a backlog above
+    :data:`MAX_UNSENT_BYTES_PER_CLIENT` drops the client with a ``client_dropped`` event, as
+    :class:`BoundedSender` does. The asyncio transport keeps reading and closing the socket.
+    """
+
+    runtime: ServerHost
+    transport: asyncio.Transport | None
+    label = "client"
+
+    def start_sending(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+        sock = transport.get_extra_info("socket")
+        self._fd = -1 if sock is None else sock.fileno()
+        self._backlog = bytearray()
+        self._send_lock = threading.Lock()
+        self._loop = asyncio.get_running_loop()
+
+    def stop_sending(self) -> None:
+        """The connection is lost: no write after this (the descriptor closes next)."""
+        with self._send_lock:
+            self._fd = -1
+            self._backlog.clear()
+
+    def send(self, data: bytes) -> None:
+        """Queue ``data`` for the client (nothing once the connection is closing or lost)."""
+        transport = self.transport
+        if transport is None or transport.is_closing():
+            return
+        with self._send_lock:
+            if self._fd < 0:
+                return
+            if self._backlog:
+                self._backlog += data
+                self._flush_locked()
+                return
+            sent = self._write_locked(data)
+            if sent < len(data):
+                self._backlog += memoryview(data)[sent:]
+                self._check_backlog_locked()
+
+    def flush(self) -> None:
+        """Retry the backlog (the tick thread, once per control tick)."""
+        if self._backlog:
+            with self._send_lock:
+                if self._fd >= 0 and self._backlog:
+                    self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        sent = self._write_locked(self._backlog)
+        del self._backlog[:sent]
+        self._check_backlog_locked()
+
+    def _write_locked(self, data: bytes | bytearray) -> int:
+        try:
+            return os.write(self._fd, data)
+        except (BlockingIOError, InterruptedError):
+            return 0
+        except OSError:  # the peer is gone: the transport reports the loss
+            self._fd = -1
+            self._backlog.clear()
+            return len(data)
+
+    def _check_backlog_locked(self) -> None:
+        if len(self._backlog) <= MAX_UNSENT_BYTES_PER_CLIENT:
+            return
+        unsent = len(self._backlog)
+        self._fd = -1
+        self._backlog.clear()
+        self.runtime.journal.event(
+            "client_dropped",
+            f"{self.label} stopped reading: {unsent} bytes unsent "
+            f"(limit {MAX_UNSENT_BYTES_PER_CLIENT} bytes)",
+        )
+        transport = self.transport
+        if transport is not None:
+            self._loop.call_soon_threadsafe(transport.abort)
+
+
+class RtdeProtocol(DirectSender, asyncio.Protocol):
     """One RTDE client connection."""
 
     def __init__(self, runtime: ServerHost, connection_id: int) -> None:
@@ -131,21 +220,34 @@ class RtdeProtocol(BoundedSender, asyncio.Protocol):
         self.peer = ""
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        with self.runtime.lock:
+            self._connection_made(transport)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.stop_sending()
+        with self.runtime.lock:
+            self._connection_lost()
+
+    def data_received(self, data: bytes) -> None:
+        arrival_ns = time.monotonic_ns()
+        with self.runtime.lock:
+            self._data_received(data, arrival_ns)
+
+    def _connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.start_sending(transport)
         self.peer = str(transport.get_extra_info("peername"))
         self.label = f"rtde #{self.conn.connection_id} from {self.peer}"
         self.runtime.rtde_connections.add(self)
         self.runtime.journal.event("connect", f"rtde #{self.conn.connection_id} from {self.peer}")
 
-    def connection_lost(self, exc: Exception | None) -> None:
+    def _connection_lost(self) -> None:
         self.runtime.rtde_connections.discard(self)
         self.conn.close()
         self.runtime.journal.event(
             "disconnect", f"rtde #{self.conn.connection_id} from {self.peer}"
         )
 
-    def data_received(self, data: bytes) -> None:
-        arrival_ns = time.monotonic_ns()
+    def _data_received(self, data: bytes, arrival_ns: int) -> None:
         transport = self.transport
         if transport is None:
             return
@@ -190,14 +292,15 @@ class RtdeProtocol(BoundedSender, asyncio.Protocol):
                 return
 
     def send_outputs_if_due(self) -> None:
-        """Called once per control tick by the runtime."""
+        """Called once per control tick by the runtime (the tick thread)."""
+        self.flush()
         if self.transport is not None and self.conn.output_due():
             self.send(self.conn.output_package(self.runtime.controller.values))
 
     def drop(self) -> None:
-        """Cut the connection (tests of client reconnection)."""
+        """Cut the connection (tests of client reconnection; any thread)."""
         if self.transport is not None:
-            self.transport.abort()
+            self._loop.call_soon_threadsafe(self.transport.abort)
 
 
 class DashboardProtocol(BoundedSender, asyncio.Protocol):
@@ -212,12 +315,18 @@ class DashboardProtocol(BoundedSender, asyncio.Protocol):
         self.start_sending(transport)
         self.label = f"dashboard client {transport.get_extra_info('peername')}"
         self.send((BANNER + "\n").encode())
-        self.runtime.dashboard_connections.add(self)
+        with self.runtime.lock:
+            self.runtime.dashboard_connections.add(self)
 
     def connection_lost(self, exc: Exception | None) -> None:
-        self.runtime.dashboard_connections.discard(self)
+        with self.runtime.lock:
+            self.runtime.dashboard_connections.discard(self)
 
     def data_received(self, data: bytes) -> None:
+        with self.runtime.lock:
+            self._data_received(data)
+
+    def _data_received(self, data: bytes) -> None:
         if self.transport is None:
             return
         self.buffer += data
@@ -252,6 +361,10 @@ class ScriptProtocol(asyncio.Protocol):
         self.skipped_messages = 0
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        with self.runtime.lock:
+            self._connection_made(transport)
+
+    def _connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
         self.runtime.script_connections.add(self)
         sock = transport.get_extra_info("socket")
@@ -262,11 +375,13 @@ class ScriptProtocol(asyncio.Protocol):
             transport.write(greeting)  # type: ignore[attr-defined]
 
     def connection_lost(self, exc: Exception | None) -> None:
-        self.runtime.script_connections.discard(self)
-        self._deliver(self.framer.finish())
+        with self.runtime.lock:
+            self.runtime.script_connections.discard(self)
+            self._deliver(self.framer.finish())
 
     def data_received(self, data: bytes) -> None:
-        self._deliver(self.framer.feed(data))
+        with self.runtime.lock:
+            self._deliver(self.framer.feed(data))
 
     def _deliver(self, items: list[str | ProgramRejected]) -> None:
         for item in items:
@@ -294,8 +409,8 @@ class ScriptProtocol(asyncio.Protocol):
         return True
 
     def send_state(self, message: bytes) -> None:
-        """Write one state message (after :meth:`accepts_state`)."""
-        if self.transport is not None:
+        """Write one state message (after :meth:`accepts_state`; the event loop's thread)."""
+        if self.transport is not None and not self.transport.is_closing():
             self.transport.write(message)
 
     def drop(self) -> None:

@@ -83,3 +83,27 @@ def test_tracking_ik_follows_the_nearest_branch_and_falls_back() -> None:
         q = q_next
     far = c.tcp_pose_at(q + np.array([1.5, -0.8, 1.0, 0.5, 1.2, -2.0]))
     np.testing.assert_allclose(c.ik_track(far, q), c.ik(far, q), rtol=0, atol=1e-12)
+
+
+def test_twist_between_equals_pinocchios_logarithm() -> None:
+    """The per-tick twist in floats equals ``R_prev log3(R_prev^T R_next) / dt`` (pinocchio),
+    for turns from 0 to 3 rad (above 0.32 rad it is pinocchio's own), within 1e-12 rad per tick."""
+    import pinocchio as pin
+
+    from mocks.controller import twist_between
+    from planner.so3 import rotvec_to_matrix
+
+    rng = np.random.default_rng(RNG_SEED)
+    dt_s = 0.002
+    for scale in (0.0, 1e-9, 1e-6, 1e-3, 0.1, 0.3, 1.0, 3.0):
+        for _ in range(50):
+            t_prev, t_next = np.eye(4), np.eye(4)
+            t_prev[:3, :3] = rotvec_to_matrix(rng.normal(size=3) * 2.0)
+            t_prev[:3, 3] = rng.normal(size=3)
+            t_next[:3, :3] = t_prev[:3, :3] @ rotvec_to_matrix(rng.normal(size=3) * scale)
+            t_next[:3, 3] = t_prev[:3, 3] + rng.normal(size=3) * 1e-3
+            r_prev = t_prev[:3, :3]
+            w = r_prev @ np.asarray(pin.log3(r_prev.T @ t_next[:3, :3]))
+            expected = np.concatenate([t_next[:3, 3] - t_prev[:3, 3], w]) / dt_s
+            np.testing.assert_allclose(twist_between(t_prev, t_next, dt_s) * dt_s,
+                                       expected * dt_s, rtol=0, atol=1e-12)  # fmt: skip
