@@ -19,6 +19,8 @@ from __future__ import annotations
 import asyncio
 import functools
 import logging
+import os
+import select
 import threading
 import time
 from collections import deque
@@ -58,6 +60,8 @@ MAX_STORED_PROGRAMS = 64
 """Programs (other than ur_rtde's script) kept in memory, newest last, as ``(port, source)``."""
 MAX_CATCH_UP_TICKS = 50
 """When the loop stalls longer than this many ticks, the missed ticks are skipped, not replayed."""
+SELECT_FD_LIMIT = 1024
+"""``FD_SETSIZE``: ``select`` takes descriptors below it only."""
 TICK_THREAD_JOIN_S = 5.0
 """Longest wait for the tick thread to end once asked (it sleeps at most one period), s."""
 LOG = logging.getLogger("urtraj.mock")
@@ -102,6 +106,12 @@ class MockRuntime:
         self.save_programs_dir: Path | None = None
         self.lock = threading.RLock()
         """Serializes the tick thread and the event loop's callbacks (see the module doc)."""
+        self._readers: dict[int, RtdeProtocol] = {}
+        """RTDE connections the tick thread reads, by descriptor (replaced whole, never
+        changed in place, so the tick thread can wait on a snapshot without the lock)."""
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
         self.stop_event = asyncio.Event()
         self.stop_reason = ""
         self._next_connection_id = 1
@@ -240,6 +250,19 @@ class MockRuntime:
         program.start()
         return True
 
+    def rtde_readers_changed(self) -> None:
+        """Refresh the tick thread's set of RTDE sockets and wake it (under :attr:`lock`)."""
+        self._readers = {c.read_fd: c for c in self.rtde_connections if c.read_fd >= 0}
+        self._wake_tick_thread()
+
+    def _wake_tick_thread(self) -> None:
+        if self._wake_w < 0:
+            return
+        try:
+            os.write(self._wake_w, b"\0")
+        except (BlockingIOError, OSError):
+            pass  # already woken (the pipe is full), or closed
+
     def call_locked(self, function: Callable[..., object], *args: object) -> None:
         """``function(*args)`` under :attr:`lock` (signal handlers that act on the controller)."""
         with self.lock:
@@ -355,6 +378,7 @@ class MockRuntime:
                 failed.result()
         finally:
             halt.set()
+            self._wake_tick_thread()
             stopped.cancel()
             await loop.run_in_executor(None, thread.join, TICK_THREAD_JOIN_S)
 
@@ -365,7 +389,7 @@ class MockRuntime:
         while not halt.is_set():
             now = time.monotonic_ns()
             if now < deadline:
-                time.sleep((deadline - now) / 1e9)
+                self._wait_and_read((deadline - now) / 1e9)
                 continue
             with self.lock:
                 if now - deadline > MAX_CATCH_UP_TICKS * period_ns:
@@ -375,6 +399,43 @@ class MockRuntime:
                 self._tick_once(deadline, period_ns)
             deadline += period_ns
 
+    def _wait_and_read(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` for RTDE input (or a wake-up) and handle what arrived.
+
+        ``select`` takes its timeout in microseconds (``poll`` and ``epoll`` in whole
+        milliseconds), so the wait ends on the tick's deadline; beyond ``FD_SETSIZE``
+        descriptors ``poll`` waits the whole milliseconds and ``time.sleep`` the rest.
+        """
+        readers = self._readers
+        fds = [self._wake_r, *readers]
+        try:
+            if max(fds) < SELECT_FD_LIMIT:
+                ready = select.select(fds, [], [], timeout_s)[0]
+            else:
+                poller = select.poll()
+                for fd in fds:
+                    poller.register(fd, select.POLLIN)
+                whole_ms = int(timeout_s * 1e3)
+                ready = [fd for fd, _ in poller.poll(whole_ms)] if whole_ms else []
+                if not ready:
+                    time.sleep(max(0.0, timeout_s - whole_ms / 1e3))
+        except (OSError, ValueError):  # a descriptor closed meanwhile: the next set is new
+            return
+        if not ready:
+            return
+        arrival_ns = time.monotonic_ns()
+        with self.lock:
+            for fd in ready:
+                if fd == self._wake_r:
+                    try:
+                        os.read(self._wake_r, 4096)
+                    except BlockingIOError:
+                        pass
+                    continue
+                conn = readers.get(fd)
+                if conn is not None and conn.read_fd == fd:  # not closed (and reused) meanwhile
+                    conn.read_ready(arrival_ns)
+
     def _tick_once(self, deadline_ns: int, period_ns: int) -> None:
         """One control tick at monotonic ``deadline_ns``: controller, journal, outputs."""
         c = self.controller
@@ -382,7 +443,10 @@ class MockRuntime:
         v = c.values
         self.journal.state(deadline_ns, v["actual_q"], v["target_q"], v["target_qd"],  # type: ignore[arg-type]
                            v["actual_TCP_pose"])  # type: ignore[arg-type]  # fmt: skip
-        for conn in list(self.rtde_connections):
+        # clients that only read (receive interfaces) first, then those that also write
+        # (control interfaces): a client acting on this tick's news (a move's DONE) finds the
+        # same tick's state in its receive interface, not the one of the tick before
+        for conn in sorted(self.rtde_connections, key=_writes_inputs):
             try:
                 conn.send_outputs_if_due()
             except RtdeProtocolError as exc:  # a package that cannot be sent: drop the client
@@ -403,6 +467,15 @@ class MockRuntime:
         for server in self._servers:
             await server.wait_closed()
         self._servers.clear()
+        with self.lock:  # the tick thread has ended (run_ticks returned before close)
+            for fd in (self._wake_r, self._wake_w):
+                os.close(fd)
+            self._wake_r = self._wake_w = -1
+
+
+def _writes_inputs(conn: RtdeProtocol) -> bool:
+    """Whether an RTDE connection has set up an input recipe (the order of outputs)."""
+    return bool(conn.conn.input_recipes)
 
 
 def _write_states(writes: list[tuple[ScriptProtocol, bytes]]) -> None:

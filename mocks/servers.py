@@ -67,6 +67,10 @@ class ServerHost(Protocol):
     def script_greeting(self, port: int) -> bytes:
         """What script port ``port`` sends on connect (the version message, or nothing)."""
 
+    def rtde_readers_changed(self) -> None:
+        """An RTDE connection started or stopped reading (its :attr:`RtdeProtocol.read_fd`);
+        called under :attr:`lock`."""
+
 
 MAX_STATE_BACKLOG_BYTES = 256 * 1024
 """A script-port client with more unsent bytes than this gets no state until it reads."""
@@ -206,8 +210,21 @@ class DirectSender:
             self._loop.call_soon_threadsafe(transport.abort)
 
 
+READ_CHUNK_BYTES = 65536
+"""Most bytes read from an RTDE socket at once."""
+
+
 class RtdeProtocol(DirectSender, asyncio.Protocol):
-    """One RTDE client connection."""
+    """One RTDE client connection.
+
+    Its bytes are read by the tick thread, not the event loop: the connection pauses the
+    transport's reading and hands a duplicate of the socket's descriptor (:attr:`read_fd`) to
+    the runtime, whose tick thread waits on every RTDE socket until the next tick's deadline
+    and calls :meth:`read_ready` when one has data, with the time it woke as the arrival
+    time. An input package therefore costs one wake-up of one thread, with no event-loop
+    turn and no hand-over between threads. End of stream and errors go back to the event loop,
+    which closes the transport (:meth:`connection_lost` then releases the descriptor).
+    """
 
     def __init__(self, runtime: ServerHost, connection_id: int) -> None:
         self.runtime = runtime
@@ -218,6 +235,8 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
         )  # fmt: skip
         self.transport: asyncio.Transport | None = None
         self.peer = ""
+        self.read_fd = -1
+        """The tick thread's descriptor of this socket (a duplicate), -1 when not reading."""
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         with self.runtime.lock:
@@ -239,8 +258,41 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
         self.label = f"rtde #{self.conn.connection_id} from {self.peer}"
         self.runtime.rtde_connections.add(self)
         self.runtime.journal.event("connect", f"rtde #{self.conn.connection_id} from {self.peer}")
+        sock = transport.get_extra_info("socket")
+        if sock is not None:  # the tick thread reads from now on (see the class doc)
+            transport.pause_reading()  # type: ignore[attr-defined]
+            self.read_fd = os.dup(sock.fileno())
+            self.runtime.rtde_readers_changed()
+
+    def _stop_reading(self) -> None:
+        """Release the tick thread's descriptor (under the runtime lock)."""
+        if self.read_fd >= 0:
+            os.close(self.read_fd)
+            self.read_fd = -1
+            self.runtime.rtde_readers_changed()
+
+    def read_ready(self, arrival_ns: int) -> None:
+        """The socket has data (the tick thread, under the runtime lock): read and handle it;
+        at the end of the stream or an error, stop reading and let the event loop close."""
+        if self.read_fd < 0:
+            return
+        data: bytes | None
+        try:
+            data = os.read(self.read_fd, READ_CHUNK_BYTES)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = None
+        if data:
+            self._data_received(data, arrival_ns)
+            return
+        self._stop_reading()
+        transport = self.transport
+        if transport is not None:
+            self._loop.call_soon_threadsafe(transport.close if data == b"" else transport.abort)
 
     def _connection_lost(self) -> None:
+        self._stop_reading()
         self.runtime.rtde_connections.discard(self)
         self.conn.close()
         self.runtime.journal.event(
@@ -288,7 +340,8 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
                 self.runtime.journal.event(
                     "protocol_violation", f"rtde #{self.conn.connection_id}: {event.reason}"
                 )
-                transport.close()
+                self._stop_reading()
+                self._loop.call_soon_threadsafe(transport.close)
                 return
 
     def send_outputs_if_due(self) -> None:
