@@ -1,6 +1,7 @@
 """The simulated UR controller: modes, registers, I/O and the robot, advanced once per tick.
 
-Everything here runs on the mock's single asyncio thread; there is no I/O. The servers write
+Everything here runs under the runtime's lock (the tick thread, or the event loop's callbacks:
+:mod:`mocks.runtime`); there is no I/O. The servers write
 client inputs with :meth:`Controller.apply_inputs` and read outputs from :attr:`values`, a flat
 ``{rtde_name: value}`` table that every output recipe packs from directly.
 

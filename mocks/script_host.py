@@ -4,7 +4,7 @@ The interpreter (:func:`urscript.interpreter.run_program`) is synchronous, so it
 thread and meets the controller in lockstep, one program cycle per control tick, as a real
 controller runs it: when tick k starts, the RTDE inputs (and ``actual_q``) are sampled, the
 program's cycle is released and runs until its next tick call (``servoj``/``sync``, or one
-tick of ``movej``, ``stopj``, ``sleep``) while the event loop waits; the cycle's register
+tick of ``movej``, ``stopj``, ``sleep``) while the tick thread waits; the cycle's register
 writes and its motion request then take effect in tick k, so they are in tick k's output
 package. Every ``read_input_*_register`` of cycle k reads the snapshot of tick k: each packet
 that arrived before tick k is seen by exactly that cycle. A tick waits at most
@@ -119,7 +119,7 @@ class ScriptProgram:
         self._blends_reported: set[str] = set()
         self._thread = threading.Thread(target=self._run, name=f"urscript-{name}", daemon=True)
 
-    # ---------------------------------------------------------------- event loop side
+    # ---------------------------------------------------------------- tick thread side
     def start(self) -> None:
         """Start the interpreter thread; its first cycle runs in the first control tick."""
         self._snapshot = self._take_snapshot()

@@ -3,6 +3,11 @@
 Each adapter only moves bytes; the protocol state lives in :mod:`mocks.rtde_connection`,
 :mod:`mocks.dashboard` and :mod:`mocks.script_framing`, and the host (:class:`ServerHost`, in
 practice :class:`mocks.runtime.MockRuntime`) applies what they decode to the controller.
+
+The dashboard and script ports are plain asyncio protocols. An RTDE connection is accepted and
+closed by asyncio, but its bytes are read and written by the runtime's tick thread
+(:class:`RtdeProtocol`, :class:`DirectSender`): at 500 Hz the event loop would otherwise wake
+for every input package and every output package. Every callback holds the host's lock.
 """
 
 from __future__ import annotations
