@@ -2,13 +2,15 @@
 
 :class:`MockRuntime` owns the :class:`~mocks.controller.Controller`, binds the standard UR ports
 on one loopback address and ticks the controller at its control rate (8 ms CB3, 2 ms
-e-Series) in a thread of its own. The thread sleeps to absolute monotonic deadlines
-(``time.sleep``, tens of microseconds late, where the event loop's timers wake up to 1 ms
-late); a tick that is late runs as soon as possible and the schedule catches up, so the
-controller time never drifts from the wall clock. After each tick the same thread writes every
-started RTDE connection's due data package straight to its socket
-(:class:`mocks.servers.DirectSender`): an idle mock wakes once a tick, a streaming one once a
-tick plus once per input package, and the event loop only serves sockets.
+e-Series) in a thread of its own. The thread waits for the next absolute monotonic deadline in
+``select()`` on the RTDE sockets (a microsecond timeout, where the event loop's timers wake up
+to 1 ms late); a tick that is late runs as soon as possible and the schedule catches up, so the
+controller time never drifts from the wall clock. An RTDE input package that arrives first is
+read and handled by the same thread (:meth:`mocks.servers.RtdeProtocol.read_ready`), and after
+each tick it writes every started RTDE connection's due data package straight to its socket
+(:class:`mocks.servers.DirectSender`): a streaming mock wakes one thread once a tick and once
+per input package; the event loop accepts and closes connections and serves the dashboard,
+the script ports and Modbus.
 
 One lock (:attr:`MockRuntime.lock`) serializes the tick thread and the event loop's callbacks,
 so a tick sees every input package either entirely or not at all, as before.
@@ -60,6 +62,8 @@ MAX_STORED_PROGRAMS = 64
 """Programs (other than ur_rtde's script) kept in memory, newest last, as ``(port, source)``."""
 MAX_CATCH_UP_TICKS = 50
 """When the loop stalls longer than this many ticks, the missed ticks are skipped, not replayed."""
+STALE_SET_PAUSE_S = 0.0005
+"""Pause after a wait on a descriptor set that was closed meanwhile (then waits anew), s."""
 SELECT_FD_LIMIT = 1024
 """``FD_SETSIZE``: ``select`` takes descriptors below it only."""
 TICK_THREAD_JOIN_S = 5.0
@@ -383,7 +387,8 @@ class MockRuntime:
             await loop.run_in_executor(None, thread.join, TICK_THREAD_JOIN_S)
 
     def _tick_loop(self, halt: threading.Event) -> None:
-        """The tick thread: sleep to each absolute deadline, tick under :attr:`lock`."""
+        """The tick thread: wait for each absolute deadline (reading RTDE input meanwhile),
+        then tick under :attr:`lock`."""
         period_ns = round(self.controller.dt_s * 1e9)
         deadline = time.monotonic_ns() + period_ns
         while not halt.is_set():
@@ -420,6 +425,7 @@ class MockRuntime:
                 if not ready:
                     time.sleep(max(0.0, timeout_s - whole_ms / 1e3))
         except (OSError, ValueError):  # a descriptor closed meanwhile: the next set is new
+            time.sleep(min(timeout_s, STALE_SET_PAUSE_S))  # never a busy loop
             return
         if not ready:
             return
