@@ -3,12 +3,19 @@
 Each adapter only moves bytes; the protocol state lives in :mod:`mocks.rtde_connection`,
 :mod:`mocks.dashboard` and :mod:`mocks.script_framing`, and the host (:class:`ServerHost`, in
 practice :class:`mocks.runtime.MockRuntime`) applies what they decode to the controller.
+
+The dashboard and script ports are plain asyncio protocols. An RTDE connection is accepted and
+closed by asyncio, but its bytes are read and written by the runtime's tick thread
+(:class:`RtdeProtocol`, :class:`DirectSender`): at 500 Hz the event loop would otherwise wake
+for every input package and every output package. Every callback holds the host's lock.
 """
 
 from __future__ import annotations
 
 import asyncio
+import os
 import socket
+import threading
 import time
 from collections.abc import Mapping
 from typing import Protocol
@@ -42,6 +49,9 @@ class ServerHost(Protocol):
     controller: Controller
     journal: MockJournal
     dashboard: Dashboard
+    lock: threading.RLock
+    """Held by whoever changes the controller or the connection sets: the tick thread for a
+    tick, the adapters below for each callback (the event loop's thread)."""
     ownership: InputOwnership
     rtde_connections: set[RtdeProtocol]
     dashboard_connections: set[DashboardProtocol]
@@ -61,6 +71,10 @@ class ServerHost(Protocol):
 
     def script_greeting(self, port: int) -> bytes:
         """What script port ``port`` sends on connect (the version message, or nothing)."""
+
+    def rtde_readers_changed(self) -> None:
+        """An RTDE connection started or stopped reading (its :attr:`RtdeProtocol.read_fd`);
+        called under :attr:`lock`."""
 
 
 MAX_STATE_BACKLOG_BYTES = 256 * 1024
@@ -117,8 +131,105 @@ class BoundedSender:
         return None
 
 
-class RtdeProtocol(BoundedSender, asyncio.Protocol):
-    """One RTDE client connection."""
+class DirectSender:
+    """Writes to one client from any thread: the tick thread's output packages, the event
+    loop's replies; drops the client when it stops reading (bounded buffers).
+
+    Bytes go to the socket with a non-blocking ``send`` on its descriptor, in order, under one
+    lock: no event-loop wake-up per package. What the kernel does not take waits in a backlog
+    that the next send (or :meth:`flush`, every control tick) retries; a backlog above
+    :data:`MAX_UNSENT_BYTES_PER_CLIENT` drops the client with a ``client_dropped`` event, as
+    :class:`BoundedSender` does. The asyncio transport keeps reading and closing the socket.
+    """
+
+    runtime: ServerHost
+    transport: asyncio.Transport | None
+    label = "client"
+
+    def start_sending(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+        sock = transport.get_extra_info("socket")
+        self._fd = -1 if sock is None else sock.fileno()
+        self._backlog = bytearray()
+        self._send_lock = threading.Lock()
+        self._loop = asyncio.get_running_loop()
+
+    def stop_sending(self) -> None:
+        """The connection is lost: no write after this (the descriptor closes next)."""
+        with self._send_lock:
+            self._fd = -1
+            self._backlog.clear()
+
+    def send(self, data: bytes) -> None:
+        """Queue ``data`` for the client (nothing once the connection is closing or lost)."""
+        transport = self.transport
+        if transport is None or transport.is_closing():
+            return
+        with self._send_lock:
+            if self._fd < 0:
+                return
+            if self._backlog:
+                self._backlog += data
+                self._flush_locked()
+                return
+            sent = self._write_locked(data)
+            if sent < len(data):
+                self._backlog += memoryview(data)[sent:]
+                self._check_backlog_locked()
+
+    def flush(self) -> None:
+        """Retry the backlog (the tick thread, once per control tick)."""
+        if self._backlog:
+            with self._send_lock:
+                if self._fd >= 0 and self._backlog:
+                    self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        sent = self._write_locked(self._backlog)
+        del self._backlog[:sent]
+        self._check_backlog_locked()
+
+    def _write_locked(self, data: bytes | bytearray) -> int:
+        try:
+            return os.write(self._fd, data)
+        except (BlockingIOError, InterruptedError):
+            return 0
+        except OSError:  # the peer is gone: the transport reports the loss
+            self._fd = -1
+            self._backlog.clear()
+            return len(data)
+
+    def _check_backlog_locked(self) -> None:
+        if len(self._backlog) <= MAX_UNSENT_BYTES_PER_CLIENT:
+            return
+        unsent = len(self._backlog)
+        self._fd = -1
+        self._backlog.clear()
+        self.runtime.journal.event(
+            "client_dropped",
+            f"{self.label} stopped reading: {unsent} bytes unsent "
+            f"(limit {MAX_UNSENT_BYTES_PER_CLIENT} bytes)",
+        )
+        transport = self.transport
+        if transport is not None:
+            self._loop.call_soon_threadsafe(transport.abort)
+
+
+READ_CHUNK_BYTES = 65536
+"""Most bytes read from an RTDE socket at once."""
+
+
+class RtdeProtocol(DirectSender, asyncio.Protocol):
+    """One RTDE client connection.
+
+    Its bytes are read by the tick thread, not the event loop: the connection pauses the
+    transport's reading and hands a duplicate of the socket's descriptor (:attr:`read_fd`) to
+    the runtime, whose tick thread waits on every RTDE socket until the next tick's deadline
+    and calls :meth:`read_ready` when one has data, with the time it woke as the arrival
+    time. An input package therefore costs one wake-up of one thread, with no event-loop
+    turn and no hand-over between threads. End of stream and errors go back to the event loop,
+    which closes the transport (:meth:`connection_lost` then releases the descriptor).
+    """
 
     def __init__(self, runtime: ServerHost, connection_id: int) -> None:
         self.runtime = runtime
@@ -129,23 +240,71 @@ class RtdeProtocol(BoundedSender, asyncio.Protocol):
         )  # fmt: skip
         self.transport: asyncio.Transport | None = None
         self.peer = ""
+        self.read_fd = -1
+        """The tick thread's descriptor of this socket (a duplicate), -1 when not reading."""
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        with self.runtime.lock:
+            self._connection_made(transport)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.stop_sending()
+        with self.runtime.lock:
+            self._connection_lost()
+
+    def data_received(self, data: bytes) -> None:
+        arrival_ns = time.monotonic_ns()
+        with self.runtime.lock:
+            self._data_received(data, arrival_ns)
+
+    def _connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.start_sending(transport)
         self.peer = str(transport.get_extra_info("peername"))
         self.label = f"rtde #{self.conn.connection_id} from {self.peer}"
         self.runtime.rtde_connections.add(self)
         self.runtime.journal.event("connect", f"rtde #{self.conn.connection_id} from {self.peer}")
+        sock = transport.get_extra_info("socket")
+        if sock is not None:  # the tick thread reads from now on (see the class doc)
+            transport.pause_reading()  # type: ignore[attr-defined]
+            self.read_fd = os.dup(sock.fileno())
+            self.runtime.rtde_readers_changed()
 
-    def connection_lost(self, exc: Exception | None) -> None:
+    def _stop_reading(self) -> None:
+        """Release the tick thread's descriptor (under the runtime lock)."""
+        if self.read_fd >= 0:
+            os.close(self.read_fd)
+            self.read_fd = -1
+            self.runtime.rtde_readers_changed()
+
+    def read_ready(self, arrival_ns: int) -> None:
+        """The socket has data (the tick thread, under the runtime lock): read and handle it;
+        at the end of the stream or an error, stop reading and let the event loop close."""
+        if self.read_fd < 0:
+            return
+        data: bytes | None
+        try:
+            data = os.read(self.read_fd, READ_CHUNK_BYTES)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = None
+        if data:
+            self._data_received(data, arrival_ns)
+            return
+        self._stop_reading()
+        transport = self.transport
+        if transport is not None:
+            self._loop.call_soon_threadsafe(transport.close if data == b"" else transport.abort)
+
+    def _connection_lost(self) -> None:
+        self._stop_reading()
         self.runtime.rtde_connections.discard(self)
         self.conn.close()
         self.runtime.journal.event(
             "disconnect", f"rtde #{self.conn.connection_id} from {self.peer}"
         )
 
-    def data_received(self, data: bytes) -> None:
-        arrival_ns = time.monotonic_ns()
+    def _data_received(self, data: bytes, arrival_ns: int) -> None:
         transport = self.transport
         if transport is None:
             return
@@ -186,18 +345,20 @@ class RtdeProtocol(BoundedSender, asyncio.Protocol):
                 self.runtime.journal.event(
                     "protocol_violation", f"rtde #{self.conn.connection_id}: {event.reason}"
                 )
-                transport.close()
+                self._stop_reading()
+                self._loop.call_soon_threadsafe(transport.close)
                 return
 
     def send_outputs_if_due(self) -> None:
-        """Called once per control tick by the runtime."""
+        """Called once per control tick by the runtime (the tick thread)."""
+        self.flush()
         if self.transport is not None and self.conn.output_due():
             self.send(self.conn.output_package(self.runtime.controller.values))
 
     def drop(self) -> None:
-        """Cut the connection (tests of client reconnection)."""
+        """Cut the connection (tests of client reconnection; any thread)."""
         if self.transport is not None:
-            self.transport.abort()
+            self._loop.call_soon_threadsafe(self.transport.abort)
 
 
 class DashboardProtocol(BoundedSender, asyncio.Protocol):
@@ -212,12 +373,18 @@ class DashboardProtocol(BoundedSender, asyncio.Protocol):
         self.start_sending(transport)
         self.label = f"dashboard client {transport.get_extra_info('peername')}"
         self.send((BANNER + "\n").encode())
-        self.runtime.dashboard_connections.add(self)
+        with self.runtime.lock:
+            self.runtime.dashboard_connections.add(self)
 
     def connection_lost(self, exc: Exception | None) -> None:
-        self.runtime.dashboard_connections.discard(self)
+        with self.runtime.lock:
+            self.runtime.dashboard_connections.discard(self)
 
     def data_received(self, data: bytes) -> None:
+        with self.runtime.lock:
+            self._data_received(data)
+
+    def _data_received(self, data: bytes) -> None:
         if self.transport is None:
             return
         self.buffer += data
@@ -252,6 +419,10 @@ class ScriptProtocol(asyncio.Protocol):
         self.skipped_messages = 0
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        with self.runtime.lock:
+            self._connection_made(transport)
+
+    def _connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
         self.runtime.script_connections.add(self)
         sock = transport.get_extra_info("socket")
@@ -262,11 +433,13 @@ class ScriptProtocol(asyncio.Protocol):
             transport.write(greeting)  # type: ignore[attr-defined]
 
     def connection_lost(self, exc: Exception | None) -> None:
-        self.runtime.script_connections.discard(self)
-        self._deliver(self.framer.finish())
+        with self.runtime.lock:
+            self.runtime.script_connections.discard(self)
+            self._deliver(self.framer.finish())
 
     def data_received(self, data: bytes) -> None:
-        self._deliver(self.framer.feed(data))
+        with self.runtime.lock:
+            self._deliver(self.framer.feed(data))
 
     def _deliver(self, items: list[str | ProgramRejected]) -> None:
         for item in items:
@@ -294,8 +467,8 @@ class ScriptProtocol(asyncio.Protocol):
         return True
 
     def send_state(self, message: bytes) -> None:
-        """Write one state message (after :meth:`accepts_state`)."""
-        if self.transport is not None:
+        """Write one state message (after :meth:`accepts_state`; the event loop's thread)."""
+        if self.transport is not None and not self.transport.is_closing():
             self.transport.write(message)
 
     def drop(self) -> None:

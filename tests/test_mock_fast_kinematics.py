@@ -37,14 +37,29 @@ def test_float_chain_equals_frame_chain(name: str) -> None:
 
 @pytest.mark.parametrize("name", sorted(ROBOTS))
 def test_poses_near_a_half_turn_keep_the_planners_sign(name: str) -> None:
-    """A rotation by pi has two rotation vectors; the one reported is the planner's, exactly
-    (the home pose of the mock is such a pose: the tool points down)."""
-    from mocks.controller import HOME_Q_RAD
+    """A rotation by pi has two rotation vectors; the one reported is the planner's: at the
+    home pose (the tool points down), near it, and at random poses with joint 5 at +-pi/2 and
+    joints 2-4 summing to -pi/2 (at -pi/2 the tool points down: a half turn to the last ulp,
+    whose sign is the ulps' choice). Position within 1e-12 m; the rotation vector within
+    1e-10 rad: the transforms agree to 1e-15, and the logarithm at a half turn amplifies that
+    to ~2e-11 (measured on 27,000 tool-down poses, none with the other sign)."""
+    from mocks.controller import HOME_Q_RAD, NEAR_PI_TRACE
 
     robot = ROBOTS[name]
     rng = np.random.default_rng(RNG_SEED)
-    for q in [np.array(HOME_Q_RAD), *(np.array(HOME_Q_RAD) + rng.normal(0, 1e-9, (20, 6)))]:
-        np.testing.assert_array_equal(arm_pose(robot, q)[1], tcp_pose_rotvec(robot, q))
+    home = np.array(HOME_Q_RAD)
+    tool_down = rng.uniform(-np.pi, np.pi, size=(400, 6))
+    tool_down[:, 4] = rng.choice([-np.pi / 2, np.pi / 2], size=400)
+    tool_down[:, 3] = -np.pi / 2 - tool_down[:, 1] - tool_down[:, 2]
+    poses = [home, *(home + rng.normal(0, 1e-9, (20, 6))), *tool_down]
+    reference = tcp_pose_rotvec(robot, np.array(poses))
+    half_turns = 0
+    for q, expected in zip(poses, reference, strict=True):
+        transform, pose, _ = arm_pose(robot, q)
+        half_turns += np.trace(transform[:3, :3]) <= NEAR_PI_TRACE
+        np.testing.assert_allclose(pose[:3], expected[:3], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(pose[3:], expected[3:], rtol=0, atol=1e-10)
+    assert half_turns > len(poses) // 2  # joint 5 at -pi/2: the tool points down, a half turn
 
 
 def test_tracking_ik_follows_the_nearest_branch_and_falls_back() -> None:
@@ -68,3 +83,27 @@ def test_tracking_ik_follows_the_nearest_branch_and_falls_back() -> None:
         q = q_next
     far = c.tcp_pose_at(q + np.array([1.5, -0.8, 1.0, 0.5, 1.2, -2.0]))
     np.testing.assert_allclose(c.ik_track(far, q), c.ik(far, q), rtol=0, atol=1e-12)
+
+
+def test_twist_between_equals_pinocchios_logarithm() -> None:
+    """The per-tick twist in floats equals ``R_prev log3(R_prev^T R_next) / dt`` (pinocchio),
+    for turns from 0 to 3 rad (above 0.32 rad it is pinocchio's own), within 1e-12 rad per tick."""
+    import pinocchio as pin
+
+    from mocks.controller import twist_between
+    from planner.so3 import rotvec_to_matrix
+
+    rng = np.random.default_rng(RNG_SEED)
+    dt_s = 0.002
+    for scale in (0.0, 1e-9, 1e-6, 1e-3, 0.1, 0.3, 1.0, 3.0):
+        for _ in range(50):
+            t_prev, t_next = np.eye(4), np.eye(4)
+            t_prev[:3, :3] = rotvec_to_matrix(rng.normal(size=3) * 2.0)
+            t_prev[:3, 3] = rng.normal(size=3)
+            t_next[:3, :3] = t_prev[:3, :3] @ rotvec_to_matrix(rng.normal(size=3) * scale)
+            t_next[:3, 3] = t_prev[:3, 3] + rng.normal(size=3) * 1e-3
+            r_prev = t_prev[:3, :3]
+            w = r_prev @ np.asarray(pin.log3(r_prev.T @ t_next[:3, :3]))
+            expected = np.concatenate([t_next[:3, 3] - t_prev[:3, 3], w]) / dt_s
+            np.testing.assert_allclose(twist_between(t_prev, t_next, dt_s) * dt_s,
+                                       expected * dt_s, rtol=0, atol=1e-12)  # fmt: skip
