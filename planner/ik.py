@@ -15,6 +15,7 @@ Unreachable poses yield NaN rows; :func:`ik_nearest` raises instead.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -203,50 +204,128 @@ def _ik_closed_form(
     ``slack``: how far beyond 1 a cosine may be and still be taken as 1 (the pose at the edge
     of reach); a start for :func:`refine` takes :data:`REFINE_START_SLACK`."""
     t = np.asarray(flange_in_base, dtype=float)
-    if robot.has_tcp:
-        t = t @ _inverse_transform(robot.tcp_in_flange)
-    shoulder_s = np.asarray(shoulder, dtype=float)
-    wrist_s = np.asarray(wrist, dtype=float)
-    elbow_s = np.asarray(elbow, dtype=float)
-    d4, d6 = robot.d[3], robot.d[5]
+    lead = t.shape[:-2]
+    flags = [np.broadcast_to(np.asarray(f, dtype=float), lead).reshape(-1)
+             for f in (shoulder, wrist, elbow)]  # fmt: skip
+    flat = t.reshape(-1, 4, 4)
+    rot = np.ascontiguousarray(np.moveaxis(flat[:, :3, :3], 0, -1))
+    pos = np.ascontiguousarray(flat[:, :3, 3].T)
+    q = ik_rows(robot, rot, pos, flags[0], flags[1], flags[2], slack)
+    return np.ascontiguousarray(q.T).reshape(lead + (6,))
+
+
+def ik_rows(
+    robot: RobotModel,
+    rotation: FloatArray,
+    position_m: FloatArray,
+    shoulder: ArrayLike,
+    wrist: ArrayLike,
+    elbow: ArrayLike,
+    slack: float = 1e-9,
+) -> FloatArray:
+    """The closed form (:func:`ik_flags` on a table with the nominal UR structure) in
+    component-major layout, the path kernel's form: TCP orientations ``rotation`` (3, 3, N)
+    (``rotation[i, j]`` the entry of row i, column j of every sample) and positions
+    ``position_m`` (3, N) -> joints (6, N), radians in (-pi, pi], NaN columns out of reach.
+
+    Flags are scalars or (N,). The same steps as the 4x4 form of the UR geometry, written on
+    component rows: joint 1 from the wrist centre, 5 from the flange position, 6 from the
+    orientation, 2-4 from the planar problem in frame 1 (``T14 = A1^-1 T (A5 A6)^-1``).
+    """
+    r, p = rotation, position_m
+    if robot.has_tcp:  # the flange: T inv(TCP), R_f = R Rc^T, p_f = p - R_f pc
+        tcp = robot.tcp_in_flange
+        rc_t, pc = tcp[:3, :3].T, tcp[:3, 3]
+        r = np.einsum("ijn,jk->ikn", r, rc_t)
+        p = p - np.einsum("ijn,j->in", r, pc)
+    sh = np.asarray(shoulder, dtype=float)
+    wr = np.asarray(wrist, dtype=float)
+    el = np.asarray(elbow, dtype=float)
+    d1, d4, d5, d6 = robot.d[0], robot.d[3], robot.d[4], robot.d[5]
     a2, a3 = robot.a[1], robot.a[2]
-    r = t[..., :3, :3]
-    p = t[..., :3, 3]
+    alpha = robot.alpha
     # joint 1 from the wrist centre (origin of frame 5)
-    p05 = p - d6 * r[..., :, 2]
+    p05x = p[0] - d6 * r[0, 2]
+    p05y = p[1] - d6 * r[1, 2]
     with np.errstate(invalid="ignore", divide="ignore"):
-        rho = np.hypot(p05[..., 0], p05[..., 1])
+        rho = np.hypot(p05x, p05y)
         ratio = d4 / rho
         ratio = np.where(np.abs(ratio) > 1.0 + slack, np.nan, np.clip(ratio, -1.0, 1.0))
-        q1 = np.arctan2(p05[..., 1], p05[..., 0]) + shoulder_s * np.arccos(ratio) + np.pi / 2.0
+        q1 = np.arctan2(p05y, p05x) + sh * np.arccos(ratio) + np.pi / 2.0
     s1, c1 = np.sin(q1), np.cos(q1)
     # joint 5 from the flange position
-    c5 = (p[..., 0] * s1 - p[..., 1] * c1 - d4) / d6
+    c5 = (p[0] * s1 - p[1] * c1 - d4) / d6
     with np.errstate(invalid="ignore"):
-        q5 = wrist_s * np.where(np.abs(c5) > 1.0 + slack, np.nan, np.arccos(np.clip(c5, -1.0, 1.0)))
-    s5 = np.sin(q5)
+        q5 = wr * np.where(np.abs(c5) > 1.0 + slack, np.nan, np.arccos(np.clip(c5, -1.0, 1.0)))
+    s5, cos5 = np.sin(q5), np.cos(q5)
     # joint 6 from the rows of R06 (axes of the base expressed in the flange frame)
     sign5 = np.where(s5 < 0.0, -1.0, 1.0)
-    num = (-r[..., 0, 1] * s1 + r[..., 1, 1] * c1) * sign5
-    den = (r[..., 0, 0] * s1 - r[..., 1, 0] * c1) * sign5
+    num = (-r[0, 1] * s1 + r[1, 1] * c1) * sign5
+    den = (r[0, 0] * s1 - r[1, 0] * c1) * sign5
     q6 = np.where(np.abs(s5) < WRIST_SINGULARITY_SIN, 0.0, np.arctan2(num, den))
-    # T14 = inv(T01) T06 inv(T45 T56); frame-1 z is the joint-2 axis, so the planar
-    # three-link problem lives in frame 1's x-y plane
-    t14 = (
-        _inverse_transform(_dh(robot, 0, q1))
-        @ t
-        @ _inverse_transform(_tail_transform(robot, q5, q6))
-    )
-    x14, y14 = t14[..., 0, 3], t14[..., 1, 3]
+    s6, c6 = np.sin(q6), np.cos(q6)
+    # T14 = A1^-1 T (A5 A6)^-1: position R1^T (p - R R56^T p56 - p1) and first rotation
+    # column R1^T R (R56^T e_x); frame-1 z is the joint-2 axis, so the planar three-link
+    # problem lives in frame 1's x-y plane
+    r5 = _dh_rotation(cos5, s5, alpha[4])
+    r6 = _dh_rotation(c6, s6, alpha[5])
+    p5 = (robot.a[4] * cos5, robot.a[4] * s5, d5)
+    p6 = (robot.a[5] * c6, robot.a[5] * s6, d6)
+    r5t_p5 = _mat_t_vec(r5, p5)
+    u56 = _mat_t_vec(r6, tuple(r5t_p5[k] + p6[k] for k in range(3)))  # R56^T p56
+    e56 = _mat_t_vec(r6, r5[0])  # R56^T e_x: the first row of R5 R6
+    rows = [r[i] for i in range(3)]
+    w = [p[i] - _dot(rows[i], u56) - (d1 if i == 2 else 0.0) for i in range(3)]
+    r1 = _dh_rotation(c1, s1, alpha[0])
+    x14, y14 = _mat_t_vec(r1, w, components=2)
+    col = _mat_t_vec(r1, [_dot(rows[i], e56) for i in range(3)])
     c3 = (x14 * x14 + y14 * y14 - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
     with np.errstate(invalid="ignore"):
-        q3 = elbow_s * np.where(np.abs(c3) > 1.0 + slack, np.nan, np.arccos(np.clip(c3, -1.0, 1.0)))
-    q2 = np.arctan2(y14, x14) - np.arctan2(a3 * np.sin(q3), a2 + a3 * np.cos(q3))
-    t34 = _inverse_transform(_dh(robot, 1, q2) @ _dh(robot, 2, q3)) @ t14
-    q4 = np.arctan2(t34[..., 1, 0], t34[..., 0, 0])
-    sol = np.stack([q1, q2, q3, q4, q5, q6], axis=-1)
-    bad = ~np.all(np.isfinite(sol), axis=-1, keepdims=True)
-    return np.where(bad, np.nan, _wrap(sol))
+        q3 = el * np.where(np.abs(c3) > 1.0 + slack, np.nan, np.arccos(np.clip(c3, -1.0, 1.0)))
+    s3, cos3 = np.sin(q3), np.cos(q3)
+    q2 = np.arctan2(y14, x14) - np.arctan2(a3 * s3, a2 + a3 * cos3)
+    # T34 = (A2 A3)^-1 T14: q4 from its first rotation column
+    col = _mat_t_vec(_dh_rotation(np.cos(q2), np.sin(q2), alpha[1]), col)
+    c34, s34 = _mat_t_vec(_dh_rotation(cos3, s3, alpha[2]), col, components=2)
+    q4 = np.arctan2(s34, c34)
+    sol = np.stack(np.broadcast_arrays(q1, q2, q3, q4, q5, q6))
+    bad = ~np.all(np.isfinite(sol), axis=0)
+    out = _wrap(sol)
+    out[:, bad] = np.nan
+    return out
+
+
+_Entry = FloatArray | float
+
+
+def _dh_rotation(c: FloatArray, s: FloatArray, alpha: float) -> tuple[tuple[_Entry, ...], ...]:
+    """Rows of ``Rz(theta) Rx(alpha)`` from cos and sin of theta (arrays), alpha a number."""
+    ca, sa = float(np.cos(alpha)), float(np.sin(alpha))
+    return ((c, -s * ca, s * sa), (s, c * ca, -c * sa), (0.0, sa, ca))
+
+
+def _mat_t_vec(
+    m: tuple[tuple[_Entry, ...], ...], v: Sequence[_Entry], components: int = 3
+) -> list[FloatArray]:
+    """The first ``components`` entries of ``m^T v`` (rows of entries, a 3-vector of rows);
+    exact zeros of ``m`` are skipped."""
+    out = []
+    for k in range(components):
+        terms = [m[i][k] * v[i] for i in range(3) if not _is_zero(m[i][k])]
+        total = terms[0]
+        for term in terms[1:]:
+            total = total + term
+        out.append(np.asarray(total, dtype=float))
+    return out
+
+
+def _dot(a: Sequence[_Entry], b: Sequence[_Entry]) -> FloatArray:
+    """``sum_k a_k b_k`` of two 3-vectors of rows."""
+    return np.asarray(a[0] * b[0] + a[1] * b[1] + a[2] * b[2], dtype=float)
+
+
+def _is_zero(x: _Entry) -> bool:
+    return isinstance(x, float) and x == 0.0
 
 
 def _inverse_transform(t: FloatArray) -> FloatArray:

@@ -225,3 +225,69 @@ def angular_rate_matrix_ddot(
         w_d = w_d + col_d * pd[..., coord : coord + 1] + col * pdd[..., coord : coord + 1]
         w = w + col * pd[..., coord : coord + 1]
     return out
+
+
+def _cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross products of component-major vectors (3, M) x (3, M) -> (3, M)."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])  # fmt: skip
+
+
+def matrix_rows(rotation: str, phi_rows: FloatArray) -> FloatArray:
+    """:func:`to_matrix` in component-major layout: coordinates (3, M) rad -> (3, 3, M), entry
+    ``[i, j]`` the row-i column-j entry of every sample's rotation matrix.
+
+    ``rotvec``: Rodrigues' formula written per entry, ``R = (1 - b theta^2) I + a [phi]x +
+    b phi phi^T`` (``a = sin(theta)/theta``, ``b = (1 - cos(theta))/theta^2``, the series of
+    :func:`planner.so3.rotvec_to_matrix` below 1e-6 rad)."""
+    if rotation != "rotvec":
+        return np.ascontiguousarray(np.moveaxis(to_matrix(rotation, phi_rows.T), 0, -1))
+    x, y, z = phi_rows
+    t2 = x * x + y * y + z * z
+    theta = np.sqrt(t2)
+    small = theta < 1e-6
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
+    diag = 1.0 - b * t2
+    out = np.empty((3, 3) + x.shape)
+    bx, by, bz = b * x, b * y, b * z
+    ax, ay, az = a * x, a * y, a * z
+    out[0, 0] = diag + bx * x
+    out[1, 1] = diag + by * y
+    out[2, 2] = diag + bz * z
+    out[0, 1] = bx * y - az
+    out[1, 0] = bx * y + az
+    out[0, 2] = bx * z + ay
+    out[2, 0] = bx * z - ay
+    out[1, 2] = by * z - ax
+    out[2, 1] = by * z + ax
+    return out
+
+
+def angular_rates_rows(
+    rotation: str, phi: FloatArray, phi_d: FloatArray, phi_dd: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Angular velocity ``w = E phi'`` and its rate ``w' = E phi'' + E' phi'`` (3, M) of
+    orientation coordinates and their derivatives, component-major (3, M) each.
+
+    ``rotvec``: with ``K v = phi x v`` and the coefficients of :func:`angular_rate_matrix`,
+    ``E v = v + a phi x v + b phi x (phi x v)`` and (``K' phi' = phi' x phi' = 0``)
+    ``E' phi' = (a'/theta)(phi.phi') phi x phi' + (b'/theta)(phi.phi') phi x (phi x phi') +
+    b phi' x (phi x phi')``; the Euler forms go through the matrices."""
+    if rotation != "rotvec":
+        e = angular_rate_matrix(rotation, phi.T)
+        e_d = angular_rate_matrix_dot(rotation, phi.T, phi_d.T)
+        w = np.einsum("mij,jm->im", e, phi_d)
+        w_d = np.einsum("mij,jm->im", e, phi_dd) + np.einsum("mij,jm->im", e_d, phi_d)
+        return w, w_d
+    theta = np.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
+    a, b, da_t, db_t = _rotvec_coefficients(theta)
+    kv = _cross3(phi, phi_d)  # phi x phi'
+    kkv = _cross3(phi, kv)
+    w = phi_d + a * kv + b * kkv
+    ka = _cross3(phi, phi_dd)
+    dot = phi[0] * phi_d[0] + phi[1] * phi_d[1] + phi[2] * phi_d[2]
+    w_d = (phi_dd + a * ka + b * _cross3(phi, ka) + (da_t * dot) * kv + (db_t * dot) * kkv
+           + b * _cross3(phi_d, kv))  # fmt: skip
+    return w, w_d

@@ -29,10 +29,18 @@ from .bspline import (
     interpolation_matrix,
 )
 from .errors import PlannerError, UnreachablePoseError
-from .ik import ALL_BRANCHES, Branch, ik_branch, ik_flags
+from .ik import ALL_BRANCHES, Branch, ik_branch, ik_flags, ik_rows
 from .jerk import joint_jerk, pose_twist_jet
-from .kinematics import frame_chain, jacobian, jacobian_and_dot, jacobian_from_frames
-from .orientation import angular_rate_matrix, angular_rate_matrix_dot, from_matrix, to_matrix
+from .joint_rates import joint_rates_rows
+from .kinematics import frame_chain, jacobian, jacobian_from_frames
+from .orientation import (
+    angular_rate_matrix,
+    angular_rate_matrix_dot,
+    angular_rates_rows,
+    from_matrix,
+    matrix_rows,
+    to_matrix,
+)
 from .reach import reach_shortfall
 from .robot import RobotModel
 from .so3 import pose_rotvec_to_matrix, rotvec_to_matrix
@@ -301,28 +309,42 @@ class PathProblem:
         def tile(a: FloatArray) -> FloatArray:
             return np.concatenate([a] * nb, axis=0) if nb > 1 else a
 
-        tf = tile(self.flange_transforms(pose))
-        q = ik_flags(self.robot, tf, flags[..., 0], flags[..., 1], flags[..., 2])
-        missing = np.isnan(q)
-        q = np.unwrap(np.where(missing, 0.0, q), axis=-2)
+        # branch-independent (once per path): TCP orientation and position, twist and rate,
+        # component-major (components, batch * S); then every branch's IK and joint rates
+        batch, n_s = u.shape
+        rows = [np.ascontiguousarray(d.reshape(-1, 6).T) for d in (pose, pose_d, pose_dd)]
+        w, w_d = angular_rates_rows(self.rotation, rows[0][3:], rows[1][3:], rows[2][3:])
+        twist = np.concatenate([rows[1][:3], w])
+        acc = np.concatenate([rows[2][:3], w_d])
+        twist, acc = np.tile(twist, nb), np.tile(acc, nb)
+        flag_rows = np.repeat(flags[:, 0, :], n_s, axis=0).T  # (3, nb * batch * S)
+        if self.robot.has_ur_structure:
+            rot = np.tile(matrix_rows(self.rotation, rows[0][3:]), nb)
+            q_rows = ik_rows(self.robot, rot, np.tile(rows[0][:3], nb), *flag_rows)
+        else:  # a calibrated arm: the refined IK of 4x4 poses
+            tf = tile(self.flange_transforms(pose))
+            q_4x4 = ik_flags(self.robot, tf, flags[..., 0], flags[..., 1], flags[..., 2])
+            q_rows = np.ascontiguousarray(q_4x4.reshape(-1, 6).T)
+        q_rows = q_rows.reshape(6, nb * batch, n_s)
+        missing = np.isnan(q_rows)
+        q_rows = np.unwrap(np.where(missing, 0.0, q_rows), axis=-1)
         ref = np.zeros(6) if q_reference is None else np.asarray(q_reference, dtype=float)
-        q = q + 2.0 * np.pi * np.round((ref - q[..., :1, :]) / (2.0 * np.pi))
-        q = np.where(missing, np.nan, q)
-        e, e_d = self.twist_maps(pose, pose_d)
-        twist = np.concatenate([pose_d[..., :3], _mv(e, pose_d[..., 3:])], axis=-1)
-        acc = np.concatenate(
-            [pose_dd[..., :3], _mv(e, pose_dd[..., 3:]) + _mv(e_d, pose_d[..., 3:])], axis=-1
+        q_rows = q_rows + 2.0 * np.pi * np.round(
+            (ref[:, None, None] - q_rows[..., :1]) / (2.0 * np.pi)
         )
-        twist, acc = tile(twist), tile(acc)
-        q_safe = np.where(missing, REGULAR_CONFIGURATION_RAD, q)
+        q_safe = np.where(missing, REGULAR_CONFIGURATION_RAD[:, None, None], q_rows)
+        q_rows = np.where(missing, np.nan, q_rows)
         with np.errstate(all="ignore"):
-            frames = frame_chain(self.robot, q_safe)
-            jac = jacobian_from_frames(frames)
-            q_d = _solve(jac, twist)
-            _, jd = jacobian_and_dot(self.robot, q_safe, np.nan_to_num(q_d), frames)
-            q_dd = _solve(jac, acc - _mv(jd, q_d))
+            qd_rows, qdd_rows = joint_rates_rows(self.robot, q_safe.reshape(6, -1), twist, acc)
+            q, q_d, q_dd = (
+                np.ascontiguousarray(r.reshape(6, nb * batch, n_s).transpose(1, 2, 0))
+                for r in (q_rows, qd_rows, qdd_rows)
+            )
             pose_ddd = q_ddd = None
             if self.with_jerk:
+                q_safe_std = np.ascontiguousarray(q_safe.transpose(1, 2, 0))
+                frames = frame_chain(self.robot, q_safe_std)
+                jac = jacobian_from_frames(frames)
                 pose_ddd = derivs[3]
                 _, _, twist_jerk = pose_twist_jet(self.rotation, pose, pose_d, pose_dd, pose_ddd)
                 q_ddd = joint_jerk(
@@ -374,18 +396,6 @@ class PathProblem:
 def _mv(m: FloatArray, v: FloatArray) -> FloatArray:
     """Batched matrix-vector product (..., i, j) x (..., j) -> (..., i)."""
     return np.einsum("...ij,...j->...i", m, v)
-
-
-def _solve(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Batched ``a^-1 b``; singular matrices give inf rows instead of raising."""
-    try:
-        solved: FloatArray = np.asarray(np.linalg.solve(a, b[..., None])[..., 0], dtype=np.float64)
-        return solved
-    except np.linalg.LinAlgError:
-        out = np.full(b.shape, np.inf, dtype=np.float64)
-        ok = np.abs(np.linalg.det(a)) > 1e-300
-        out[ok] = np.linalg.solve(a[ok], b[ok][..., None])[..., 0]
-        return out
 
 
 def check_key_poses(

@@ -1,0 +1,145 @@
+"""Joint rates of a flange motion, fused for many samples: the path kernel's hot loop.
+
+For joints ``q`` and the TCP's twist ``V = [v; w]`` and twist rate ``A`` (base frame) at N
+samples, ``q' = J^-1 V`` and ``q'' = J^-1 (A - J' q')`` with the geometric Jacobian ``J`` of
+the TCP (:func:`planner.kinematics.jacobian`). This is what :func:`planner.kinematics.frame_chain`,
+:func:`~planner.kinematics.jacobian_from_frames` and
+:func:`~planner.kinematics.jacobian_and_dot` give, computed in one pass that builds only what
+the two solves need:
+
+* the DH chain keeps each frame's axes and origin as component rows (3, N), no 4x4 products;
+* the columns of ``J`` are written straight into one (6, 6, N) block whose per-sample view is
+  what LAPACK solves;
+* ``J' q'`` is computed as a vector (the bias acceleration of the TCP at ``q'' = 0``),
+  never as the matrix ``J'``: with ``u_i = z_i q'_i``, ``w_i = sum_{j<i} u_j`` (the angular
+  velocity before joint i) and ``arm_i = p_TCP - p_i``,
+  ``J' q' = [sum_i (w_i x u_i) x arm_i + u_i x (sum_{j>=i} u_j x arm_j + w_i x arm_i);
+  sum_i w_i x u_i]``;
+* cross products are written out per component on contiguous rows (``np.cross`` on small
+  trailing axes copies and moves axes on every call).
+
+Layout: every per-sample quantity is component-major, (components, ..., N), so each numpy
+call works on long contiguous rows. Singular Jacobians give ``inf`` rows (as
+the path kernel always did), never an exception.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .robot import RobotModel
+
+FloatArray = NDArray[np.float64]
+
+
+def cross_rows(a: FloatArray, b: FloatArray, out: FloatArray | None = None) -> FloatArray:
+    """Cross products of component-major vectors: ``a``, ``b`` (3, ...) -> (3, ...)."""
+    if out is None:
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    tmp = np.empty(out.shape[1:])
+    for k, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
+        np.multiply(a[i], b[j], out=out[k])
+        np.multiply(a[j], b[i], out=tmp)
+        out[k] -= tmp
+    return out
+
+
+def chain_axes_origins(robot: RobotModel, q_rows: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Joint axes, origins and the TCP position of joints ``q_rows`` (6, N) rad.
+
+    Returns ``jt`` (6, 6, N), whose rows 3-5 hold the joint axes ``z_0 .. z_5`` (component,
+    joint, sample) and rows 0-2 are left for the Jacobian's linear part, and ``origins``
+    (3, 7, N): the joint origins ``p_0 .. p_5`` and the TCP ``p_6`` (metres, base frame), the
+    same frames as :func:`planner.kinematics.frame_chain`.
+    """
+    n = q_rows.shape[1]
+    theta = q_rows + robot.theta_offset[:, None]
+    ct, st = np.cos(theta), np.sin(theta)
+    jt = np.empty((6, 6, n))
+    origins = np.empty((3, 7, n))
+    eye = np.eye(3)
+    x, y, z = (np.broadcast_to(eye[:, k : k + 1], (3, n)) for k in range(3))
+    p = np.zeros((3, n))
+    jt[3:, 0] = z
+    origins[:, 0] = p
+    for i, (d, a, alpha) in enumerate(zip(robot.d, robot.a, robot.alpha, strict=True)):
+        c, s = ct[i], st[i]
+        ca, sa = float(np.cos(alpha)), float(np.sin(alpha))
+        # F_{i+1} = F_i Rz(theta) Tz(d) Tx(a) Rx(alpha), column by column (kinematics._chain)
+        x_new = c * x + s * y
+        perp = c * y - s * x
+        y_new = ca * perp + sa * z
+        z_new = ca * z - sa * perp
+        p = p + a * x_new + d * z
+        x, y, z = x_new, y_new, z_new
+        if i < 5:
+            jt[3:, i + 1] = z
+            origins[:, i + 1] = p
+    if robot.has_tcp:  # the TCP is rigid on the flange: p_TCP = p + R_flange t
+        t = robot.tcp_in_flange[:3, 3]
+        p = p + t[0] * x + t[1] * y + t[2] * z
+    origins[:, 6] = p
+    return jt, origins
+
+
+def joint_rates(
+    robot: RobotModel, q: FloatArray, twist: FloatArray, twist_rate: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``q'`` and ``q''`` (N, 6) for joints ``q`` (N, 6) rad (finite), the TCP's twist
+    ``[v; w]`` (N, 6) (m/s, rad/s; or per unit of any parameter) and its rate (N, 6).
+
+    Rows where the Jacobian is singular are ``inf`` (the solve has no answer there); nearly
+    singular rows are large, as LAPACK gives them.
+    """
+    q_d, q_dd = joint_rates_rows(
+        robot, np.ascontiguousarray(q.T), np.ascontiguousarray(twist.T),
+        np.ascontiguousarray(twist_rate.T),
+    )  # fmt: skip
+    return np.ascontiguousarray(q_d.T), np.ascontiguousarray(q_dd.T)
+
+
+def joint_rates_rows(
+    robot: RobotModel, q_rows: FloatArray, twist_rows: FloatArray, rate_rows: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`joint_rates` in component-major layout: ``q_rows``, ``twist_rows``,
+    ``rate_rows`` (6, N) -> ``q'``, ``q''`` (6, N)."""
+    jt, origins = chain_axes_origins(robot, q_rows)
+    z = jt[3:]
+    arm = origins[:, 6:7] - origins[:, :6]  # (3, 6, N) p_TCP - p_i
+    cross_rows(z, arm, out=jt[:3])  # linear part: z_i x (p_TCP - p_i)
+    jac = np.moveaxis(jt, -1, 0)  # (N, 6, 6) view: rows [v; w], columns the joints
+    qd_rows = np.ascontiguousarray(_solve(jac, twist_rows.T).T)  # (6, N)
+    finite = np.isfinite(qd_rows)
+    u = z * np.where(finite, qd_rows, 0.0)  # (3, 6, N) u_i = z_i q'_i (nan_to_num of q')
+    w = np.empty_like(u)  # angular velocity before joint i
+    w[:, 0] = 0.0
+    for i in range(1, 6):  # (a running sum over 6 joints; np.cumsum on a middle axis is slow)
+        np.add(w[:, i - 1], u[:, i - 1], out=w[:, i])
+    g = cross_rows(w, u)  # w_i x u_i = (dz_i/dt) q'_i
+    vel = cross_rows(u, arm)  # u_j x arm_j, summed from the end: sum_{j >= i}
+    rel = cross_rows(w, arm)  # + w_i x arm_i: v_TCP - v_i
+    tail = vel[:, 5].copy()
+    rel[:, 5] += tail
+    for i in range(4, -1, -1):
+        tail += vel[:, i]
+        rel[:, i] += tail
+    lin = cross_rows(g, arm)
+    lin += cross_rows(u, rel)
+    bias = np.empty_like(rate_rows)
+    bias[:3] = lin.sum(axis=1)
+    bias[3:] = g.sum(axis=1)
+    qdd_rows = _solve(jac, (rate_rows - bias).T).T
+    return qd_rows, qdd_rows
+
+
+def _solve(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Batched ``a^-1 b`` for a (N, 6, 6), b (N, 6); singular matrices give inf rows."""
+    try:
+        solved: FloatArray = np.asarray(np.linalg.solve(a, b[..., None])[..., 0], dtype=np.float64)
+        return solved
+    except np.linalg.LinAlgError:
+        out = np.full(b.shape, np.inf, dtype=np.float64)
+        ok = np.abs(np.linalg.det(a)) > 1e-300
+        out[ok] = np.linalg.solve(a[ok], b[ok][..., None])[..., 0]
+        return out
