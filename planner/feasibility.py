@@ -136,12 +136,12 @@ def _unit_ratios(
     centre, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
     put("joint_position", np.abs(samples.q - centre) / half)
     if mode == "exact":
-        put("position_range", np.abs(samples.pose[..., :3]) / limits.cartesian_position_m)
-        vel = np.abs(samples.pose_d)
-        values["cartesian_velocity"], where["cartesian_velocity"] = _cubic_velocity_max(
-            problem, samples, vel, limits, span_peaks
-        )
-        put("cartesian_acceleration", np.abs(samples.pose_dd) / limits.cartesian_acceleration)
+        cart_values, cart_where = cartesian_ratios(
+            problem, u, samples.knots, samples.pose, samples.pose_d, samples.pose_dd, limits,
+            span_peaks=span_peaks,
+        )  # fmt: skip
+        values.update(cart_values)
+        where.update(cart_where)
         put("joint_velocity", np.abs(samples.q_d) / limits.joint_velocity_rad_s)
         put("joint_acceleration", np.abs(samples.q_dd) / limits.joint_acceleration_rad_s2)
     else:
@@ -237,23 +237,54 @@ def cubic_velocity_peaks(
     return UnitRatios({"cartesian_velocity": pk}, {"cartesian_velocity": pk_u}, valid)
 
 
+def cartesian_ratios(
+    problem: PathProblem,
+    u: FloatArray,
+    knots: FloatArray,
+    pose: FloatArray,
+    pose_d: FloatArray,
+    pose_dd: FloatArray,
+    limits: Limits,
+    *,
+    span_peaks: bool = True,
+) -> tuple[dict[str, FloatArray], dict[str, FloatArray]]:
+    """The ``exact`` mode's Cartesian ratios at unit time, from the pose-space samples alone
+    (no IK): ``position_range`` (batch, 3), ``cartesian_velocity`` (batch, 6, with the cubic
+    spans' closed-form peaks unless ``span_peaks`` is false) and ``cartesian_acceleration``
+    (batch, 6), with the u of each maximum; ``u`` (batch, S), ``knots`` (batch, m), ``pose*``
+    (batch, S, 6). They are the same for every IK branch of a path; :func:`unit_ratios`
+    takes its Cartesian rows from here, so a caller screening paths with them (the GA's
+    staged verdicts) sees exactly the values the whole evaluation would give."""
+    values: dict[str, FloatArray] = {}
+    where: dict[str, FloatArray] = {}
+    values["position_range"], where["position_range"] = _argmax_u(
+        np.nan_to_num(np.abs(pose[..., :3]) / limits.cartesian_position_m, nan=np.inf), u
+    )
+    values["cartesian_velocity"], where["cartesian_velocity"] = _cubic_velocity_max(
+        problem, u, knots, pose_d, pose_dd, limits, span_peaks
+    )
+    values["cartesian_acceleration"], where["cartesian_acceleration"] = _argmax_u(
+        np.nan_to_num(np.abs(pose_dd) / limits.cartesian_acceleration, nan=np.inf), u
+    )
+    return values, where
+
+
 def _cubic_velocity_max(
     problem: PathProblem,
-    samples: PathSamples,
-    vel: FloatArray,
+    u: FloatArray,
+    knots: FloatArray,
+    pose_d: FloatArray,
+    pose_dd: FloatArray,
     limits: Limits,
     span_peaks: bool = True,
 ) -> tuple[FloatArray, FloatArray]:
-    u = samples.u
-    best, best_u = _argmax_u(vel / limits.cartesian_velocity, u)
+    best, best_u = _argmax_u(np.abs(pose_d) / limits.cartesian_velocity, u)
     if problem.degree != 3 or not span_peaks:
         return best, best_u
     # breakpoints are samples
-    bp = np.unique(samples.knots[0])
+    bp = np.unique(knots[0])
     is_bp = np.isin(u[0], bp)
-    pk, pk_u = _span_peaks(
-        u[:, is_bp], samples.pose_d[:, is_bp, :], samples.pose_dd[:, is_bp, :], limits
-    )
+    pk, pk_u = _span_peaks(u[:, is_bp], pose_d[:, is_bp, :], pose_dd[:, is_bp, :], limits)
     better = pk > best
     return np.where(better, pk, best), np.where(better, pk_u, best_u)
 

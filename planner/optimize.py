@@ -28,11 +28,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .bounds import MAX_DURATION_S
-from .feasibility import POWERS, UnitRatios, unit_ratios
+from .feasibility import POWERS, UnitRatios, cartesian_ratios, unit_ratios
 from .ik import Branch
 from .limits import Limits
 from .lp import solve_lp
-from .path import PathProblem, PathSamples
+from .path import PathProblem, PathSamples, sample_parameters
 from .spans import SpanRatios, span_intervals, span_unit_ratios
 
 FloatArray = NDArray[np.float64]
@@ -474,13 +474,57 @@ def ga_fitness(
     cache = {} if known is None else known
     new = [i for i, key in enumerate(keys) if key not in cache]
     if new:
-        fresh = uniq[new]
-        sums = fresh.sum(axis=1)
-        ok = evaluate(fresh / sums[:, None], [branch]).min_duration() <= sums
+        ok = ga_verdicts(evaluate, branch, uniq[new])
         for i, verdict in zip(new, ok, strict=True):
             cache[keys[i]] = bool(verdict)
     feasible = np.array([cache[key] for key in keys], dtype=bool)[inverse.reshape(-1)]
     return total + penalty_s * (~feasible), feasible
+
+
+#: Constraints of the first stage of :func:`ga_verdicts`: the pose-space rows, the same for
+#: every IK branch (:func:`planner.feasibility.cartesian_ratios`).
+CARTESIAN_STAGE: tuple[str, ...] = ("position_range", "cartesian_velocity",
+                                    "cartesian_acceleration")  # fmt: skip
+
+
+def ga_verdicts(evaluate: Evaluator, branch: Branch, intervals_s: FloatArray) -> NDArray[np.bool_]:
+    """Feasible or not (P,) for interval vectors (P, n-1) s in ``branch``: exactly
+    ``evaluate(intervals / sums, [branch]).min_duration() <= sums``, decided in two stages.
+
+    In ``exact`` mode the pose-space spline of every vector is sampled once and its Cartesian
+    rows (:data:`CARTESIAN_STAGE`, no IK) give a least duration ``t_cart``: the least duration
+    over all rows is at least that, so a vector with ``t_cart > sum`` is infeasible whatever
+    its joint rows are. Only the others get the IK, the joint rates and every row, on the
+    same samples (the spline is not recomputed). The verdicts are the whole evaluation's, each
+    vector counts as one evaluation; ``hull`` mode evaluates everything at once.
+    """
+    sums = intervals_s.sum(axis=1)
+    ratios = intervals_s / sums[:, None]
+    if evaluate.mode != "exact":
+        return np.asarray(evaluate(ratios, [branch]).min_duration() <= sums)
+    problem, limits = evaluate.problem, evaluate.limits
+    knots, ctrl, bp = problem.spline(ratios)
+    u = sample_parameters(bp, evaluate.per_span)
+    derivs = problem.pose_derivatives(knots, ctrl, u)
+    values, _ = cartesian_ratios(problem, u, knots, derivs[0], derivs[1], derivs[2], limits)
+    t_cart = np.zeros(sums.shape)
+    for name in CARTESIAN_STAGE:  # as UnitRatios.min_duration, on these rows only
+        k, worst = POWERS[name], np.max(values[name], axis=-1)
+        t_cart = np.where(worst > 1.0, np.inf, t_cart) if k == 0 else np.maximum(
+            t_cart, worst ** (1.0 / k))  # fmt: skip
+    feasible = np.zeros(sums.shape, dtype=bool)
+    evaluate.evaluations += sums.size
+    rest = np.flatnonzero(~(t_cart > sums))
+    group = max(1, EVALUATION_CHUNK_SAMPLES // u.shape[1])
+    for lo in range(0, rest.size, group):
+        idx = rest[lo : lo + group]
+        samples = problem.evaluate(
+            knots[idx], ctrl[idx], u[idx], [branch] * idx.size, evaluate.q_reference,
+            paired=True, derivs=[d[idx] for d in derivs],
+        )  # fmt: skip
+        ratios_full = unit_ratios(problem, samples, limits, evaluate.mode)
+        feasible[idx] = ratios_full.min_duration() <= sums[idx]
+    return feasible
 
 
 def optimize_ga(

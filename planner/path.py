@@ -282,6 +282,13 @@ class PathProblem:
         u = sample_parameters(bp, per_span)
         return self.evaluate(knots, ctrl, u, branches, q_reference, paired=paired)
 
+    def pose_derivatives(
+        self, knots: FloatArray, ctrl: FloatArray, u: FloatArray
+    ) -> list[FloatArray]:
+        """Pose-space samples and derivatives up to 2 (3 with jerk), (batch, S, 6) each, of
+        splines (knots (batch, m), control points (batch, n_ctrl, 6)) at ``u`` (batch, S)."""
+        return evaluate_derivatives(knots, ctrl, self.degree, u, 3 if self.with_jerk else 2)
+
     def evaluate(
         self,
         knots: FloatArray,
@@ -291,10 +298,15 @@ class PathProblem:
         q_reference: ArrayLike | None = None,
         *,
         paired: bool = False,
+        derivs: Sequence[FloatArray] | None = None,
     ) -> PathSamples:
         """Evaluate given splines (batch) at parameters ``u`` (batch, S) for each branch
-        (branch-major), or with ``paired`` spline ``i`` in branch ``branches[i]`` only."""
-        derivs = evaluate_derivatives(knots, ctrl, self.degree, u, 3 if self.with_jerk else 2)
+        (branch-major), or with ``paired`` spline ``i`` in branch ``branches[i]`` only.
+
+        ``derivs``: the splines' pose-space samples and derivatives at ``u`` when already
+        known (:meth:`pose_derivatives`), (batch, S, 6) each."""
+        if derivs is None:
+            derivs = self.pose_derivatives(knots, ctrl, u)
         pose, pose_d, pose_dd = derivs[:3]
         flags = np.array([[b.shoulder, b.wrist, b.elbow] for b in branches], dtype=float)
         if paired:

@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 
 from planner.calibration import ArmCalibration
+from planner.feasibility import POWERS, cartesian_ratios
 from planner.ik import ALL_BRANCHES, ik_rows
 from planner.joint_rates import cross_rows, joint_rates
 from planner.kinematics import forward_kinematics, jacobian, jacobian_dot
+from planner.optimize import Evaluator, ga_verdicts, start_ratios
 from planner.orientation import (
     ROTATIONS,
     angular_rate_matrix,
@@ -23,7 +25,7 @@ from planner.orientation import (
     matrix_rows,
     to_matrix,
 )
-from planner.path import REGULAR_CONFIGURATION_RAD, problem_for_scenario
+from planner.path import REGULAR_CONFIGURATION_RAD, problem_for_scenario, sample_parameters
 from planner.pin_model import PinocchioArm
 from planner.robot import ROBOTS, UR5, RobotModel
 from planner.scenario import load_scenario
@@ -175,3 +177,53 @@ def test_sampled_path_equals_the_step_by_step_formulation(scenario: str) -> None
     # the IK solutions reach the sampled poses
     flange = forward_kinematics(problem.robot, q)
     assert np.max(np.abs(flange[:, :3, 3] - samples.pose[found][:, :3])) < 1e-9
+
+
+@pytest.mark.parametrize("scenario", ["paper", "paper-tool", "paper-smooth"])
+def test_ga_staged_verdicts_equal_the_whole_evaluation(scenario: str) -> None:
+    """Random populations around the least durations (factors 0.5-1.3): the staged verdicts
+    are the whole evaluation's, and both stages decide some individuals."""
+    sc = load_scenario(scenario)
+    lim = sc.limits
+    jerk = lim.joint_jerk_rad_s3 is not None or lim.cartesian_jerk is not None
+    problem = problem_for_scenario(sc, with_jerk=jerk)  # the GA's problem (planner.plan)
+    evaluate = Evaluator(problem, lim, "exact", sc.start_configuration_rad, per_span=8)
+    n_int = sc.key_poses.shape[0] - 1
+    rng = np.random.default_rng(13)
+    ratios = rng.uniform(0.3, 3.0, size=(120, n_int))
+    ratios /= ratios.sum(axis=1, keepdims=True)
+    screen = evaluate(start_ratios(problem, sc.limits), ALL_BRANCHES).min_duration()
+    branch = ALL_BRANCHES[int(np.argmin(screen.reshape(8, -1).min(axis=1)))]
+    least = evaluate(ratios, [branch]).min_duration()
+    assert np.isfinite(least).mean() > 0.8
+    factor = np.concatenate([rng.uniform(0.85, 1.15, 90), rng.uniform(0.5, 1.3, 30)])
+    pop = ratios * np.where(np.isfinite(least), least, 10.0)[:, None] * factor[:, None]
+    sums = pop.sum(axis=1)
+    whole = evaluate(pop / sums[:, None], [branch]).min_duration() <= sums
+    before = evaluate.evaluations
+    staged = ga_verdicts(evaluate, branch, pop)
+    assert evaluate.evaluations - before == pop.shape[0]  # one evaluation per individual
+    assert np.array_equal(staged, whole)
+    assert 10 < whole.sum() < pop.shape[0] - 10
+    # the first stage alone rejects some individuals, the joint rows decide others
+    knots, ctrl, bp = problem.spline(pop / sums[:, None])
+    u = sample_parameters(bp, 8)
+    d = problem.pose_derivatives(knots, ctrl, u)
+    values, _ = cartesian_ratios(problem, u, knots, d[0], d[1], d[2], sc.limits)
+    names = ("cartesian_velocity", "cartesian_acceleration")
+    t_cart = np.max([np.max(values[k], axis=1) ** (1.0 / POWERS[k]) for k in names], axis=0)
+    rejected_early = t_cart > sums
+    assert rejected_early.sum() >= 5
+    assert (~rejected_early & ~whole).sum() >= 5
+
+
+def test_ga_staged_verdicts_in_hull_mode_are_the_whole_evaluation() -> None:
+    sc = load_scenario("paper")
+    problem = problem_for_scenario(sc)
+    evaluate = Evaluator(problem, sc.limits, "hull", sc.start_configuration_rad, per_span=8)
+    pop = np.random.default_rng(14).uniform(0.8, 4.0, size=(30, sc.key_poses.shape[0] - 1))
+    branch = ALL_BRANCHES[4]
+    sums = pop.sum(axis=1)
+    whole = evaluate(pop / sums[:, None], [branch]).min_duration() <= sums
+    assert 0 < whole.sum() < pop.shape[0]
+    assert np.array_equal(ga_verdicts(evaluate, branch, pop), whole)
