@@ -84,9 +84,12 @@ class UnitRatios:
 
 def _argmax_u(values: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Max over the sample axis of (batch, S, axes) and the u of each maximum."""
-    idx = np.argmax(values, axis=-2)
-    best = np.take_along_axis(values, idx[..., None, :], axis=-2)[..., 0, :]
-    return best, np.take_along_axis(u, idx, axis=-1)
+    idx = np.argmax(values, axis=-2)  # (batch, axes)
+    if values.ndim != 3 or u.ndim != 2:
+        best = np.take_along_axis(values, idx[..., None, :], axis=-2)[..., 0, :]
+        return best, np.take_along_axis(u, idx, axis=-1)
+    rows = np.arange(values.shape[0])[:, None]
+    return values[rows, idx, np.arange(values.shape[2])], u[rows, idx]
 
 
 def unit_ratios(
@@ -98,8 +101,12 @@ def unit_ratios(
     joint_max_rad: FloatArray | None = None,
     *,
     span_peaks: bool = True,
+    cartesian: bool = True,
 ) -> UnitRatios:
     """Ratios at unit time for a batch of sampled paths (see module docstring).
+
+    ``cartesian=False`` (``exact`` mode) leaves out the rows of :func:`cartesian_ratios` (a
+    caller that has them already, :func:`planner.optimize.ga_verdicts`).
 
     ``span_peaks=False`` leaves out the closed-form velocity peaks inside cubic spans (they
     need both breakpoints of each span among the samples): a caller evaluating a grid in
@@ -108,7 +115,7 @@ def unit_ratios(
     """
     with np.errstate(over="ignore"):
         return _unit_ratios(
-            problem, samples, limits, mode, joint_min_rad, joint_max_rad, span_peaks
+            problem, samples, limits, mode, joint_min_rad, joint_max_rad, span_peaks, cartesian
         )
 
 
@@ -120,6 +127,7 @@ def _unit_ratios(
     joint_min_rad: FloatArray | None,
     joint_max_rad: FloatArray | None,
     span_peaks: bool,
+    cartesian: bool = True,
 ) -> UnitRatios:
     if mode not in MODES:
         raise ValueError(f"unknown feasibility mode {mode!r} (expected exact or hull)")
@@ -136,12 +144,13 @@ def _unit_ratios(
     centre, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
     put("joint_position", np.abs(samples.q - centre) / half)
     if mode == "exact":
-        cart_values, cart_where = cartesian_ratios(
-            problem, u, samples.knots, samples.pose, samples.pose_d, samples.pose_dd, limits,
-            span_peaks=span_peaks,
-        )  # fmt: skip
-        values.update(cart_values)
-        where.update(cart_where)
+        if cartesian:
+            cart_values, cart_where = cartesian_ratios(
+                problem, u, samples.knots, samples.pose, samples.pose_d, samples.pose_dd,
+                limits, span_peaks=span_peaks,
+            )  # fmt: skip
+            values.update(cart_values)
+            where.update(cart_where)
         put("joint_velocity", np.abs(samples.q_d) / limits.joint_velocity_rad_s)
         put("joint_acceleration", np.abs(samples.q_dd) / limits.joint_acceleration_rad_s2)
     else:

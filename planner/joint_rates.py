@@ -109,7 +109,12 @@ def joint_rates_rows(
     arm = origins[:, 6:7] - origins[:, :6]  # (3, 6, N) p_TCP - p_i
     cross_rows(z, arm, out=jt[:3])  # linear part: z_i x (p_TCP - p_i)
     jac = np.moveaxis(jt, -1, 0)  # (N, 6, 6) view: rows [v; w], columns the joints
-    qd_rows = np.ascontiguousarray(_solve(jac, twist_rows.T).T)  # (6, N)
+    size = 1.0 + float(np.sum(np.abs(robot.a)) + np.sum(np.abs(robot.d)))
+    inverse = _ur_inverse(jt, origins, size) if robot.has_ur_structure else None
+    if inverse is None:
+        qd_rows = np.ascontiguousarray(_solve(jac, twist_rows.T).T)  # (6, N)
+    else:
+        qd_rows = _apply(inverse, twist_rows)
     finite = np.isfinite(qd_rows)
     u = z * np.where(finite, qd_rows, 0.0)  # (3, 6, N) u_i = z_i q'_i (nan_to_num of q')
     w = np.empty_like(u)  # angular velocity before joint i
@@ -129,8 +134,92 @@ def joint_rates_rows(
     bias = np.empty_like(rate_rows)
     bias[:3] = lin.sum(axis=1)
     bias[3:] = g.sum(axis=1)
-    qdd_rows = _solve(jac, (rate_rows - bias).T).T
+    if inverse is None:
+        qdd_rows = _solve(jac, (rate_rows - bias).T).T
+    else:
+        qdd_rows = _apply(inverse, rate_rows - bias)
     return qd_rows, qdd_rows
+
+
+#: Determinants of the closed-form inverse (:func:`_ur_inverse`; unit vectors, lengths scaled
+#: by the arm's size) at most this are exactly singular in floating point: the rates are inf.
+SINGULAR_TOLERANCE = 1e-14
+
+
+def _dot_rows(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Dot products of component-major vectors (3, ...) -> (...)."""
+    out: FloatArray = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    return out
+
+
+def _ur_inverse(
+    jt: FloatArray, origins: FloatArray, size: float
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """``J^-1`` (6, 6, N) of an arm with the nominal UR structure in closed form, and a mask
+    (N,) of the samples where it does not exist (exactly singular: their rows become inf);
+    ``size`` (m) scales the tolerance of the determinants with lengths.
+
+    The axes of joints 2-4 are one direction ``n`` and the axes of joints 5 and 6 meet at
+    ``P = p_5``, so at ``P`` (``v_P = v + w x (P - p_TCP)``):
+
+    * ``n . v_P = n . (z_0 x (P - p_0)) q'_1`` (joints 2-6 move P normal to ``n`` or not at
+      all): ``q'_1``, zero at the shoulder singularity;
+    * ``w - z_0 q'_1 = n s + z_4 q'_5 + z_5 q'_6`` with ``s = q'_2 + q'_3 + q'_4``: a 3x3
+      system by Cramer's rule, ``D = n . (z_4 x z_5)`` zero at the wrist singularity;
+    * ``v_P - z_0 x (P - p_0) q'_1 - n x (P - p_3) s = n x (A q'_2 + B q'_3)`` with
+      ``A = p_3 - p_1``, ``B = p_3 - p_2`` normal to ``n``: the planar 2x2 system,
+      ``E = n . (A x B)`` zero at the elbow singularity; ``q'_4 = s - q'_2 - q'_3``.
+
+    Every unknown is a linear functional of ``[v; w]``; the rows of ``J^-1`` are those."""
+    z0, n, z4, z5 = jt[3:, 0], jt[3:, 1], jt[3:, 4], jt[3:, 5]
+    p0, p1, p2, p3, pw, tcp = (origins[:, i] for i in range(7) if i != 4)
+    a_vec, b_vec = p3 - p1, p3 - p2
+    lhs = np.stack([z0, z4, z5, n, n, n, n], axis=1)
+    rhs = np.stack([pw - p0, z5, n, z4, b_vec, a_vec, pw - p3], axis=1)
+    c0, z45, z5n, nz4, nb, na, k3 = np.moveaxis(cross_rows(lhs, rhs), 1, 0)
+    den1 = _dot_rows(n, c0)
+    det_w = _dot_rows(n, z45)
+    det_e = -_dot_rows(a_vec, nb)  # n . (A x B) = A . (B x n)
+    # singular within rounding (LAPACK's exact zero pivot): no answer, inf rows
+    singular = ((np.abs(den1) <= SINGULAR_TOLERANCE * size)
+                | (np.abs(det_w) <= SINGULAR_TOLERANCE)
+                | (np.abs(det_e) <= SINGULAR_TOLERANCE * size * size))  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g0 = n / den1
+        m_s, m_4, m_5 = z45 / det_w, z5n / det_w, nz4 / det_w
+        h1, h2 = (
+            np.moveaxis(cross_rows(np.stack([n, n], axis=1), np.stack([-nb, na], axis=1)), 1, 0)
+            / det_e
+        )  # n x (B x n) / E, n x (n x A) / E
+    r = pw - tcp
+    rg0, rh1, rh2 = np.moveaxis(cross_rows(r[:, None], np.stack([g0, h1, h2], axis=1)), 1, 0)
+    inv = np.empty((6, 6) + n.shape[1:])
+    inv[0, :3], inv[0, 3:] = g0, rg0  # q'_1 = v_P . g0
+    # w' . m = w . m - (z0 . m) q'_1, for s, q'_5, q'_6
+    rows_w = []
+    for m in (m_s, m_4, m_5):
+        c = _dot_rows(z0, m)
+        row = np.empty_like(inv[0])
+        np.multiply(-c, inv[0], out=row)
+        row[3:] += m
+        rows_w.append(row)
+    row_s = rows_w[0]
+    inv[4], inv[5] = rows_w[1], rows_w[2]
+    # v' . h = v_P . h - (c0 . h) q'_1 - (k3 . h) s, for q'_2 and q'_3
+    for i, (h, rh) in enumerate(((h1, rh1), (h2, rh2)), start=1):
+        inv[i, :3], inv[i, 3:] = h, rh
+        inv[i] -= _dot_rows(c0, h) * inv[0] + _dot_rows(k3, h) * row_s
+    inv[3] = row_s - inv[1] - inv[2]
+    return inv, singular
+
+
+def _apply(inverse: tuple[FloatArray, NDArray[np.bool_]], b_rows: FloatArray) -> FloatArray:
+    """``J^-1 b`` (6, N) for ``b`` (6, N); exactly singular samples inf (as :func:`_solve`)."""
+    inv, singular = inverse
+    out: FloatArray = np.einsum("ijn,jn->in", inv, b_rows)
+    if np.any(singular):
+        out[:, singular] = np.inf
+    return out
 
 
 def _solve(a: FloatArray, b: FloatArray) -> FloatArray:

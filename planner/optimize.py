@@ -494,9 +494,11 @@ def ga_verdicts(evaluate: Evaluator, branch: Branch, intervals_s: FloatArray) ->
     In ``exact`` mode the pose-space spline of every vector is sampled once and its Cartesian
     rows (:data:`CARTESIAN_STAGE`, no IK) give a least duration ``t_cart``: the least duration
     over all rows is at least that, so a vector with ``t_cart > sum`` is infeasible whatever
-    its joint rows are. Only the others get the IK, the joint rates and every row, on the
-    same samples (the spline is not recomputed). The verdicts are the whole evaluation's, each
-    vector counts as one evaluation; ``hull`` mode evaluates everything at once.
+    its joint rows are. Only the others get the IK, the joint rates and the other rows, on
+    the same samples (the spline is not recomputed), and the larger of the two least
+    durations (the maximum over all rows, as :meth:`UnitRatios.min_duration`). The verdicts
+    are the whole evaluation's, each vector counts as one evaluation; ``hull`` mode
+    evaluates everything at once.
     """
     sums = intervals_s.sum(axis=1)
     ratios = intervals_s / sums[:, None]
@@ -522,8 +524,8 @@ def ga_verdicts(evaluate: Evaluator, branch: Branch, intervals_s: FloatArray) ->
             knots[idx], ctrl[idx], u[idx], [branch] * idx.size, evaluate.q_reference,
             paired=True, derivs=[d[idx] for d in derivs],
         )  # fmt: skip
-        ratios_full = unit_ratios(problem, samples, limits, evaluate.mode)
-        feasible[idx] = ratios_full.min_duration() <= sums[idx]
+        joint = unit_ratios(problem, samples, limits, evaluate.mode, cartesian=False)
+        feasible[idx] = np.maximum(t_cart[idx], joint.min_duration()) <= sums[idx]
     return feasible
 
 
