@@ -267,11 +267,12 @@ def evaluate_derivatives(
     k = np.sum(u[..., None, :] <= x[..., :, None], axis=-1) - 1
     k = np.clip(k, degree, n_ctrl - 1)
     lead = k.shape[:-1]
-    flat_u = u.reshape((-1, m)) if u.ndim > 1 else u[None]
-    bidx = np.arange(flat_u.shape[0]).reshape(lead + (1,)) if u.ndim > 1 else 0
+    # gathers by flat index (np.take): fancy indexing with a batch index array is slower
+    flat_u = np.ascontiguousarray(u).reshape(-1)
+    u_offset = (np.arange(flat_u.size // m) * m).reshape(lead + (1,)) if u.ndim > 1 else 0
 
     def knot(i: NDArray[np.int_]) -> FloatArray:
-        return flat_u[bidx, i] if u.ndim > 1 else u[i]
+        return np.take(flat_u, i + u_offset)
 
     vals_by_degree: dict[int, FloatArray] = {0: np.ones(x.shape + (1,))}
     vals = vals_by_degree[0]
@@ -296,8 +297,10 @@ def evaluate_derivatives(
         v = vals_by_degree[q]
         idx = (k - q - c)[..., None] + np.arange(q + 1)  # indices into d
         if pts.ndim > 2:
-            flat_d = d.reshape(-1, d.shape[-2], d.shape[-1])
-            gathered = flat_d[np.arange(flat_d.shape[0]).reshape(tuple(lead) + (1, 1)), idx]
+            n_d = d.shape[-2]
+            rows_d = np.ascontiguousarray(d).reshape(-1, d.shape[-1])
+            offset = (np.arange(rows_d.shape[0] // n_d) * n_d).reshape(tuple(lead) + (1, 1))
+            gathered = np.take(rows_d, idx + offset, axis=0)
         else:
             gathered = d[idx]
         out.append(np.einsum("...j,...jd->...d", v, gathered))

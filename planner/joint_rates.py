@@ -25,6 +25,8 @@ the path kernel always did), never an exception.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -54,28 +56,40 @@ def chain_axes_origins(robot: RobotModel, q_rows: FloatArray) -> tuple[FloatArra
     same frames as :func:`planner.kinematics.frame_chain`.
     """
     n = q_rows.shape[1]
-    theta = q_rows + robot.theta_offset[:, None]
+    theta = q_rows + robot.theta_offset[:, None] if any(robot.theta_offset_rad) else q_rows
     ct, st = np.cos(theta), np.sin(theta)
     jt = np.empty((6, 6, n))
     origins = np.empty((3, 7, n))
-    eye = np.eye(3)
-    x, y, z = (np.broadcast_to(eye[:, k : k + 1], (3, n)) for k in range(3))
-    p = np.zeros((3, n))
-    jt[3:, 0] = z
-    origins[:, 0] = p
-    for i, (d, a, alpha) in enumerate(zip(robot.d, robot.a, robot.alpha, strict=True)):
+    jt[3:, 0] = ((0.0,), (0.0,), (1.0,))
+    origins[:, 0] = 0.0
+    x = y = z = p = np.empty(0)
+    for i, (d, a, alpha) in enumerate(zip(robot.d_m, robot.a_m, robot.alpha_rad, strict=True)):
         c, s = ct[i], st[i]
-        ca, sa = float(np.cos(alpha)), float(np.sin(alpha))
-        # F_{i+1} = F_i Rz(theta) Tz(d) Tx(a) Rx(alpha), column by column (kinematics._chain)
-        x_new = c * x + s * y
-        perp = c * y - s * x
-        y_new = ca * perp + sa * z
-        z_new = ca * z - sa * perp
-        p = p + a * x_new + d * z
-        x, y, z = x_new, y_new, z_new
+        ca, sa = math.cos(alpha), math.sin(alpha)
+        # F_{i+1} = F_i Rz(theta) Tz(d) Tx(a) Rx(alpha), column by column (kinematics._chain);
+        # terms with an exact 0 or 1 factor are left out (the same floats)
+        if i == 0:  # F_0 = I: x' = (c, s, 0), perp = (-s, c, 0)
+            zero = np.zeros(n)
+            x_new, perp = np.stack([c, s, zero]), np.stack([-s, c, zero])
+            z_old = np.array([[0.0], [0.0], [1.0]])
+        else:
+            x_new = c * x + s * y
+            perp = c * y - s * x
+            z_old = z
+        y_new = perp if sa == 0.0 and ca == 1.0 else ca * perp + sa * z_old
+        z_new = z_old if sa == 0.0 and ca == 1.0 else ca * z_old - sa * perp
+        p_new = origins[:, i + 1] if i < 5 else np.empty((3, n))
+        if i == 0:
+            p_new[:] = 0.0
+        else:
+            p_new[:] = p
+        if a != 0.0:
+            p_new += a * x_new
+        if d != 0.0:
+            p_new += d * z_old
+        x, y, z, p = x_new, y_new, z_new, p_new
         if i < 5:
             jt[3:, i + 1] = z
-            origins[:, i + 1] = p
     if robot.has_tcp:  # the TCP is rigid on the flange: p_TCP = p + R_flange t
         t = robot.tcp_in_flange[:3, 3]
         p = p + t[0] * x + t[1] * y + t[2] * z

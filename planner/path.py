@@ -278,9 +278,21 @@ class PathProblem:
         ``branches[b]`` with ratios ``i``; with ``paired`` one entry per ratio vector, ratios
         ``i`` in branch ``branches[i]``. ``q_reference`` (6,) picks the 2 pi offset of the start.
         """
-        knots, ctrl, bp = self.spline(ratios)
+        r = np.atleast_2d(np.asarray(ratios, dtype=float))
+        uniq, inverse = np.unique(r, axis=0, return_inverse=True)
+        if uniq.shape[0] == r.shape[0]:
+            knots, ctrl, bp = self.spline(r)
+            u = sample_parameters(bp, per_span)
+            return self.evaluate(knots, ctrl, u, branches, q_reference, paired=paired)
+        # the same ratios in several branches (an optimizer's batch): one spline each
+        inverse = inverse.reshape(-1)
+        knots, ctrl, bp = self.spline(uniq)
         u = sample_parameters(bp, per_span)
-        return self.evaluate(knots, ctrl, u, branches, q_reference, paired=paired)
+        derivs = self.pose_derivatives(knots, ctrl, u)
+        return self.evaluate(
+            knots[inverse], ctrl[inverse], u[inverse], branches, q_reference, paired=paired,
+            derivs=[d[inverse] for d in derivs],
+        )  # fmt: skip
 
     def pose_derivatives(
         self, knots: FloatArray, ctrl: FloatArray, u: FloatArray
