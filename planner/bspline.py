@@ -57,14 +57,16 @@ def basis_matrix(knots: ArrayLike, degree: int, s: ArrayLike, order: int = 0) ->
     # span index k with u[k] <= x < u[k+1]; the last span is closed at the end
     k = np.sum(u[..., None, :] <= x[..., :, None], axis=-1) - 1
     k = np.clip(k, degree, n_ctrl - 1)
-    # Cox-de Boor, vectorized: vals[..., j] is N_{k-r+j, r}
+    # Cox-de Boor, vectorized: vals[..., j] is N_{k-r+j, r}; knots gathered by flat index
+    flat_u = np.ascontiguousarray(u).reshape(-1)
+    k_flat = k + (np.arange(flat_u.size // m) * m).reshape(lead + (1,))
     vals = np.ones(x.shape + (1,))
     for r in range(1, q + 1):
         new = np.zeros(x.shape + (r + 1,))
         for j in range(r):
-            i = k - r + j + 1
-            ui = np.take_along_axis(u, i, axis=-1)
-            uir = np.take_along_axis(u, i + r, axis=-1)
+            i = k_flat - r + j + 1
+            ui = np.take(flat_u, i)
+            uir = np.take(flat_u, i + r)
             den = uir - ui
             w = np.where(den > 0, (x - ui) / np.where(den > 0, den, 1.0), 0.0)
             new[..., j + 1] += w * vals[..., j]

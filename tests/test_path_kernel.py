@@ -227,3 +227,11 @@ def test_ga_staged_verdicts_in_hull_mode_are_the_whole_evaluation() -> None:
     whole = evaluate(pop / sums[:, None], [branch]).min_duration() <= sums
     assert 0 < whole.sum() < pop.shape[0]
     assert np.array_equal(ga_verdicts(evaluate, branch, pop), whole)
+
+
+def test_the_command_line_keeps_freed_memory_on_linux() -> None:
+    import sys
+
+    from urtraj.memory import keep_freed_memory
+
+    assert keep_freed_memory() is sys.platform.startswith("linux")  # glibc: mallopt set

@@ -98,6 +98,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(args_list)
     except SystemExit as exc:  # argparse printed its one-line usage error (or --help)
         return int(exc.code) if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    from .memory import keep_freed_memory  # (after --help: it imports ctypes)
+
+    keep_freed_memory()  # batched numpy temporaries: no page faults for them (urtraj.memory)
     try:
         code: int = importlib.import_module(COMMANDS[args.command]).run(args)
         return code
