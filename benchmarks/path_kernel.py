@@ -3,8 +3,9 @@
 Three workloads on the bundled ``paper`` scenario (UR5, rotvec, cubic), each the best of
 ``--repeat`` runs of one batched call, in-process (no start-up):
 
-* ``ga``: one GA generation, ``--population`` random interval vectors in one branch, 8 search
-  samples per span, :meth:`PathProblem.sample` + :func:`unit_ratios` (what the GA's fitness
+* ``ga``: one GA generation, ``--population`` random interval vectors in one branch (each
+  scaled to 0.97-1.1 times its least duration, mostly feasible as in a converging GA), 8
+  search samples per span, :meth:`PathProblem.sample` + :func:`unit_ratios` (what the GA's fitness
   costs today without its staged verdict), and :func:`planner.optimize.ga_verdicts` (the
   staged verdict the GA uses);
 * ``exact``: one SLP iteration of the exact optimizer, ``--vectors`` ratio vectors in each of
@@ -61,13 +62,17 @@ def main() -> int:
     rng = np.random.default_rng(1)
     n_int = scenario.key_poses.shape[0] - 1
     branch = ALL_BRANCHES[6]  # shoulder- wrist- elbow+ ... any branch the paper reaches
-    pop = rng.uniform(0.8, 2.5, size=(args.population, n_int))
-    ratios = pop / pop.sum(axis=1, keepdims=True)
+    ratios = rng.uniform(0.8, 2.5, size=(args.population, n_int))
+    ratios /= ratios.sum(axis=1, keepdims=True)
     branches = [b for b in ALL_BRANCHES if b.shoulder < 0]  # the paper's four valid branches
     vecs = rng.uniform(0.8, 2.5, size=(args.vectors, n_int))
     vecs /= vecs.sum(axis=1, keepdims=True)
     ga_eval = Evaluator(problem, limits, "exact", q_ref, per_span=8)
     exact_eval = Evaluator(problem, limits, "exact", q_ref)
+    # a GA-like population: each vector's least duration times 0.97-1.1 (mostly feasible)
+    least = ga_eval(ratios, [branch]).min_duration()
+    least = np.where(np.isfinite(least), least, 10.0)
+    pop = ratios * (least * rng.uniform(0.97, 1.1, size=least.shape))[:, None]
 
     def ga_full() -> object:
         return unit_ratios(problem, problem.sample(ratios, 8, [branch], q_ref), limits)

@@ -290,8 +290,23 @@ def ik_rows(
     q4 = np.arctan2(s34, c34)
     sol = np.stack(np.broadcast_arrays(q1, q2, q3, q4, q5, q6))
     bad = ~np.all(np.isfinite(sol), axis=0)
-    out = _wrap(sol)
+    out = _wrap_ik(sol)
     out[:, bad] = np.nan
+    return out
+
+
+def _wrap_ik(angle: FloatArray) -> FloatArray:
+    """:func:`_wrap` of the closed form's angles, all in [-2 pi, 2.5 pi] (sums of atan2 and
+    acos): one shift by 2 pi instead of the floating remainder, the same floats (the shift
+    of ``angle + pi`` in [2 pi, 4 pi) is exact, as fmod's; below 0, ``+ 2 pi`` is what
+    np.mod adds). Angles outside that range take :func:`_wrap`."""
+    x = angle + np.pi
+    with np.errstate(invalid="ignore"):
+        if np.any((x < -2.0 * np.pi) | (x >= 4.0 * np.pi)):
+            return _wrap(angle)
+        x = np.where(x < 0.0, x + 2.0 * np.pi, x)
+        x = np.where(x >= 2.0 * np.pi, x - 2.0 * np.pi, x)
+    out: FloatArray = x - np.pi
     return out
 
 

@@ -235,3 +235,15 @@ def test_the_command_line_keeps_freed_memory_on_linux() -> None:
     from urtraj.memory import keep_freed_memory
 
     assert keep_freed_memory() is sys.platform.startswith("linux")  # glibc: mallopt set
+
+
+def test_closed_form_wrap_is_the_floating_remainder() -> None:
+    from planner.ik import _wrap, _wrap_ik
+
+    rng = np.random.default_rng(15)
+    edges = [-np.pi, np.pi, 0.0, -2 * np.pi, 2.5 * np.pi, np.nextafter(np.pi, 0.0), np.nan]
+    a = np.concatenate([rng.uniform(-2 * np.pi, 2.5 * np.pi, 200_000), edges, [7.0, -9.0]])
+    x, y = _wrap(a), _wrap_ik(a)  # the out-of-range entries send all through _wrap
+    assert np.array_equal(x, y, equal_nan=True)
+    a = a[:-2]
+    assert np.array_equal(_wrap(a), _wrap_ik(a), equal_nan=True)
