@@ -12,9 +12,11 @@ the two solves need:
   what LAPACK solves;
 * ``J' q'`` is computed as a vector (the bias acceleration of the TCP at ``q'' = 0``),
   never as the matrix ``J'``: with ``u_i = z_i q'_i``, ``w_i = sum_{j<i} u_j`` (the angular
-  velocity before joint i) and ``arm_i = p_TCP - p_i``,
-  ``J' q' = [sum_i (w_i x u_i) x arm_i + u_i x (sum_{j>=i} u_j x arm_j + w_i x arm_i);
-  sum_i w_i x u_i]``;
+  velocity before joint i), ``arm_i = p_TCP - p_i`` and ``c_i = u_i x arm_i`` (joint i's
+  share of the TCP velocity, column i of ``J`` times ``q'_i``), the derivative of
+  ``sum_i c_i`` is ``sum_i (w_i x u_i) x arm_i + u_i x (v_TCP - v_i)`` with
+  ``v_TCP - v_i = sum_{j>=i} c_j + w_i x arm_i``; by the Jacobi identity and reordering the
+  double sum this is ``J' q' = [sum_i (2 w_i + u_i) x c_i; sum_i w_i x u_i]``;
 * cross products are written out per component on contiguous rows (``np.cross`` on small
   trailing axes copies and moves axes on every call).
 
@@ -123,28 +125,23 @@ def joint_rates_rows(
     arm = origins[:, 6:7] - origins[:, :6]  # (3, 6, N) p_TCP - p_i
     cross_rows(z, arm, out=jt[:3])  # linear part: z_i x (p_TCP - p_i)
     jac = np.moveaxis(jt, -1, 0)  # (N, 6, 6) view: rows [v; w], columns the joints
-    size = 1.0 + float(np.sum(np.abs(robot.a)) + np.sum(np.abs(robot.d)))
+    size = 1.0 + sum(abs(v) for v in robot.a_m + robot.d_m)  # m
     inverse = _ur_inverse(jt, origins, size) if robot.has_ur_structure else None
     if inverse is None:
         qd_rows = np.ascontiguousarray(_solve(jac, twist_rows.T).T)  # (6, N)
     else:
         qd_rows = _apply(inverse, twist_rows)
-    finite = np.isfinite(qd_rows)
-    u = z * np.where(finite, qd_rows, 0.0)  # (3, 6, N) u_i = z_i q'_i (nan_to_num of q')
+    qd_safe = np.where(np.isfinite(qd_rows), qd_rows, 0.0)  # (nan_to_num of q' in J')
+    u = z * qd_safe  # (3, 6, N) u_i = z_i q'_i
     w = np.empty_like(u)  # angular velocity before joint i
     w[:, 0] = 0.0
     for i in range(1, 6):  # (a running sum over 6 joints; np.cumsum on a middle axis is slow)
         np.add(w[:, i - 1], u[:, i - 1], out=w[:, i])
+    vel = jt[:3] * qd_safe  # u_i x arm_i: joint i's share of the TCP velocity
     g = cross_rows(w, u)  # w_i x u_i = (dz_i/dt) q'_i
-    vel = cross_rows(u, arm)  # u_j x arm_j, summed from the end: sum_{j >= i}
-    rel = cross_rows(w, arm)  # + w_i x arm_i: v_TCP - v_i
-    tail = vel[:, 5].copy()
-    rel[:, 5] += tail
-    for i in range(4, -1, -1):
-        tail += vel[:, i]
-        rel[:, i] += tail
-    lin = cross_rows(g, arm)
-    lin += cross_rows(u, rel)
+    w += w
+    w += u  # w_i + w_{i+1}
+    lin = cross_rows(w, vel)
     bias = np.empty_like(rate_rows)
     bias[:3] = lin.sum(axis=1)
     bias[3:] = g.sum(axis=1)

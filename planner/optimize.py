@@ -469,15 +469,19 @@ def ga_fitness(
     copies) and is updated with this one's.
     """
     total = intervals_s.sum(axis=1)
-    uniq, inverse = np.unique(intervals_s, axis=0, return_inverse=True)
-    keys = [row.tobytes() for row in uniq]
+    keys = [row.tobytes() for row in intervals_s]
     cache = {} if known is None else known
-    new = [i for i, key in enumerate(keys) if key not in cache]
-    if new:
-        ok = ga_verdicts(evaluate, branch, uniq[new])
-        for i, verdict in zip(new, ok, strict=True):
+    first: dict[bytes, int] = {}
+    for i, key in enumerate(keys):
+        if key not in cache:
+            first.setdefault(key, i)
+    if first:  # the new distinct rows in lexicographic order (as np.unique sorts them)
+        idx = np.fromiter(first.values(), dtype=int, count=len(first))
+        idx = idx[np.lexsort(intervals_s[idx].T[::-1])]
+        ok = ga_verdicts(evaluate, branch, intervals_s[idx])
+        for i, verdict in zip(idx, ok, strict=True):
             cache[keys[i]] = bool(verdict)
-    feasible = np.array([cache[key] for key in keys], dtype=bool)[inverse.reshape(-1)]
+    feasible = np.array([cache[key] for key in keys], dtype=bool)
     return total + penalty_s * (~feasible), feasible
 
 

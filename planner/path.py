@@ -351,7 +351,7 @@ class PathProblem:
             q_rows = np.ascontiguousarray(q_4x4.reshape(-1, 6).T)
         q_rows = q_rows.reshape(6, nb * batch, n_s)
         missing = np.isnan(q_rows)
-        q_rows = np.unwrap(np.where(missing, 0.0, q_rows), axis=-1)
+        q_rows = _unwrap_ik(np.where(missing, 0.0, q_rows))
         ref = np.zeros(6) if q_reference is None else np.asarray(q_reference, dtype=float)
         q_rows = q_rows + 2.0 * np.pi * np.round(
             (ref[:, None, None] - q_rows[..., :1]) / (2.0 * np.pi)
@@ -420,6 +420,27 @@ class PathProblem:
 def _mv(m: FloatArray, v: FloatArray) -> FloatArray:
     """Batched matrix-vector product (..., i, j) x (..., j) -> (..., i)."""
     return np.einsum("...ij,...j->...i", m, v)
+
+
+def _unwrap_ik(q: FloatArray) -> FloatArray:
+    """``np.unwrap(q, axis=-1)`` of IK angles (wrapped to [-pi, pi), so every step is within
+    (-2 pi, 2 pi)): the step's remainder by one shift of 2 pi instead of np.mod (the same
+    floats, as :func:`planner.ik._wrap_ik`), the rest as numpy computes it. Steps outside
+    that range take ``np.unwrap``."""
+    dd = np.diff(q, axis=-1)
+    x = dd + np.pi
+    with np.errstate(invalid="ignore"):
+        if np.any((x < -2.0 * np.pi) | (x >= 4.0 * np.pi)):
+            return np.asarray(np.unwrap(q, axis=-1), dtype=np.float64)
+        x = np.where(x < 0.0, x + 2.0 * np.pi, x)
+        x = np.where(x >= 2.0 * np.pi, x - 2.0 * np.pi, x)
+    ddmod = x - np.pi
+    np.copyto(ddmod, np.pi, where=(ddmod == -np.pi) & (dd > 0))
+    ph_correct = ddmod - dd
+    np.copyto(ph_correct, 0, where=np.abs(dd) < np.pi)
+    up = np.array(q, copy=True, dtype=np.float64)
+    up[..., 1:] = q[..., 1:] + ph_correct.cumsum(axis=-1)
+    return up
 
 
 def check_key_poses(

@@ -247,3 +247,18 @@ def test_closed_form_wrap_is_the_floating_remainder() -> None:
     assert np.array_equal(x, y, equal_nan=True)
     a = a[:-2]
     assert np.array_equal(_wrap(a), _wrap_ik(a), equal_nan=True)
+
+
+def test_ik_unwrap_is_numpys() -> None:
+    from planner.path import _unwrap_ik
+
+    rng = np.random.default_rng(16)
+    walk = np.cumsum(rng.normal(0.0, 0.4, size=(6, 50, 41)), axis=-1)
+    wrapped = (walk + np.pi) % (2 * np.pi) - np.pi
+    jumps = rng.uniform(-np.pi, np.pi, size=(6, 50, 41))
+    jumps[..., ::5] = np.pi  # steps of exactly +-pi and 2 pi - eps: the boundary cases
+    jumps[..., 1::5] = -np.pi
+    for q in (wrapped, jumps, np.where(rng.random(jumps.shape) < 0.1, 0.0, wrapped)):
+        assert np.array_equal(_unwrap_ik(q), np.unwrap(q, axis=-1))
+    wide = wrapped * 3.0  # steps beyond 2 pi: numpy's own
+    assert np.array_equal(_unwrap_ik(wide), np.unwrap(wide, axis=-1))
