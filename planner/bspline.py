@@ -61,16 +61,16 @@ def basis_matrix(knots: ArrayLike, degree: int, s: ArrayLike, order: int = 0) ->
     flat_u = np.ascontiguousarray(u).reshape(-1)
     k_flat = k + (np.arange(flat_u.size // m) * m).reshape(lead + (1,))
     vals = np.ones(x.shape + (1,))
-    for r in range(1, q + 1):
+    xj = x[..., None]
+    for r in range(1, q + 1):  # the r terms of a degree at once: the same sums, fewer calls
+        i = (k_flat - r + 1)[..., None] + np.arange(r)
+        ui = np.take(flat_u, i)
+        uir = np.take(flat_u, i + r)
+        den = uir - ui
+        w = np.where(den > 0, (xj - ui) / np.where(den > 0, den, 1.0), 0.0)
         new = np.zeros(x.shape + (r + 1,))
-        for j in range(r):
-            i = k_flat - r + j + 1
-            ui = np.take(flat_u, i)
-            uir = np.take(flat_u, i + r)
-            den = uir - ui
-            w = np.where(den > 0, (x - ui) / np.where(den > 0, den, 1.0), 0.0)
-            new[..., j + 1] += w * vals[..., j]
-            new[..., j] += (1.0 - w) * vals[..., j]
+        new[..., 1:] = w * vals
+        new[..., :-1] += (1.0 - w) * vals
         vals = new
     n_q = m - q - 1
     full = np.zeros(x.shape + (n_q,))
