@@ -108,13 +108,15 @@ def _rotvec_coefficients(
     small = theta < 1e-4
     t = np.where(small, 1.0, theta)
     t2 = theta * theta
-    a = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(t)) / (t * t))
-    b = np.where(small, 1.0 / 6.0 - t2 / 120.0, (t - np.sin(t)) / (t**3))
+    cos_t, sin_t = np.cos(t), np.sin(t)  # (each once: the same floats as calling them again)
+    one_minus_cos, t_minus_sin = 1.0 - cos_t, t - sin_t
+    a = np.where(small, 0.5 - t2 / 24.0, one_minus_cos / (t * t))
+    b = np.where(small, 1.0 / 6.0 - t2 / 120.0, t_minus_sin / (t**3))
     da_over_t = np.where(
-        small, -1.0 / 12.0 + t2 / 180.0, (t * np.sin(t) - 2.0 * (1.0 - np.cos(t))) / t**4
+        small, -1.0 / 12.0 + t2 / 180.0, (t * sin_t - 2.0 * one_minus_cos) / t**4
     )
     db_over_t = np.where(
-        small, -1.0 / 60.0 + t2 / 1260.0, ((1.0 - np.cos(t)) * t - 3.0 * (t - np.sin(t))) / t**5
+        small, -1.0 / 60.0 + t2 / 1260.0, (one_minus_cos * t - 3.0 * t_minus_sin) / t**5
     )
     return a, b, da_over_t, db_over_t
 
