@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .kinematics import frame_chain, jacobian_and_dot, jacobian_from_frames
+from .kinematics import cross3, frame_chain, jacobian_and_dot, jacobian_from_frames
 from .orientation import angular_rate_matrix, angular_rate_matrix_ddot, angular_rate_matrix_dot
 from .robot import RobotModel
 
@@ -32,9 +32,7 @@ def _mv(m: FloatArray, v: FloatArray) -> FloatArray:
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """``np.cross`` over a last axis of size 3, without its axis shuffling (hot path)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    return cross3(a, b)
 
 
 def pose_twist_jet(

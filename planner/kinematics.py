@@ -31,6 +31,18 @@ def _joints(q: ArrayLike) -> FloatArray:
     return arr
 
 
+def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross products over a last axis of size 3, broadcast: ``np.cross``'s arithmetic
+    (``a1 b2 - a2 b1``, ...), the same floats, without its axis moves and copies."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
+
+
 def dh_transform(theta: ArrayLike, d: ArrayLike, a: ArrayLike, alpha: ArrayLike) -> FloatArray:
     """Standard DH transform ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``, broadcast over all inputs.
 
@@ -132,7 +144,7 @@ def jacobian_from_frames(frames: FloatArray) -> FloatArray:
     """Jacobian (..., 6, 6) from a precomputed :func:`frame_chain` (..., 7, 4, 4)."""
     z = frames[..., :6, :3, 2]  # (..., 6, 3) joint axes z_{i-1}
     p = frames[..., :6, :3, 3]  # (..., 6, 3) joint origins
-    lin = np.cross(z, frames[..., 6:7, :3, 3] - p)
+    lin = cross3(z, frames[..., 6:7, :3, 3] - p)
     return np.swapaxes(np.concatenate([lin, z], axis=-1), -1, -2)
 
 
@@ -162,8 +174,8 @@ def jacobian_and_dot(
     lin = np.swapaxes(jac[..., :3, :], -1, -2) * qd[..., :, None]  # z_j x (p6 - p_j) qd_j
     # v_6 - v_i = sum_{j >= i} z_j x (p_6 - p_j) qd_j + w_i x (p_6 - p_i)
     arm = p[..., 6:7, :] - p[..., :6, :]
-    rel = np.flip(np.cumsum(np.flip(lin, axis=-2), axis=-2), axis=-2) + np.cross(w, arm)
-    zd = np.cross(w, z)
-    lin_d = np.cross(zd, arm) + np.cross(z, rel)
+    rel = np.flip(np.cumsum(np.flip(lin, axis=-2), axis=-2), axis=-2) + cross3(w, arm)
+    zd = cross3(w, z)
+    lin_d = cross3(zd, arm) + cross3(z, rel)
     jd = np.swapaxes(np.concatenate([lin_d, zd], axis=-1), -1, -2)
     return jac, jd

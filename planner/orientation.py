@@ -21,6 +21,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .kinematics import cross3
 from .so3 import matrix_to_rotvec, rotvec_continuous, rotvec_to_matrix, skew
 
 FloatArray = NDArray[np.float64]
@@ -112,9 +113,7 @@ def _rotvec_coefficients(
     one_minus_cos, t_minus_sin = 1.0 - cos_t, t - sin_t
     a = np.where(small, 0.5 - t2 / 24.0, one_minus_cos / (t * t))
     b = np.where(small, 1.0 / 6.0 - t2 / 120.0, t_minus_sin / (t**3))
-    da_over_t = np.where(
-        small, -1.0 / 12.0 + t2 / 180.0, (t * sin_t - 2.0 * one_minus_cos) / t**4
-    )
+    da_over_t = np.where(small, -1.0 / 12.0 + t2 / 180.0, (t * sin_t - 2.0 * one_minus_cos) / t**4)
     db_over_t = np.where(
         small, -1.0 / 60.0 + t2 / 1260.0, (one_minus_cos * t - 3.0 * t_minus_sin) / t**5
     )
@@ -160,7 +159,7 @@ def angular_rate_matrix_dot(rotation: str, phi: ArrayLike, phi_dot: ArrayLike) -
     w = np.zeros(phi.shape[:-1] + (3,))
     for coord, _axis in order:
         col = e[..., :, coord]
-        out[..., :, coord] = np.cross(w, col)
+        out[..., :, coord] = cross3(w, col)
         w = w + col * phi_dot[..., coord : coord + 1]
     return out
 
@@ -222,8 +221,8 @@ def angular_rate_matrix_ddot(
     w_d = np.zeros_like(w)
     for coord, _axis in _chain(rotation):
         col = e[..., :, coord]
-        col_d = np.cross(w, col)
-        out[..., :, coord] = np.cross(w_d, col) + np.cross(w, col_d)
+        col_d = cross3(w, col)
+        out[..., :, coord] = cross3(w_d, col) + cross3(w, col_d)
         w_d = w_d + col_d * pd[..., coord : coord + 1] + col * pdd[..., coord : coord + 1]
         w = w + col * pd[..., coord : coord + 1]
     return out
