@@ -23,6 +23,8 @@ from urtraj.sidecar import read_sidecar, sidecar_path
 from urtraj.trajectory_files import load_trajectory
 
 CELL = Path(__file__).parent.parent / "planner" / "scenarios" / "paper-cell.toml"
+#: IK branch index of the paper plan these tests were written against (shoulder- wrist- elbow-).
+PAPER_BRANCH = 7
 
 
 @pytest.fixture(scope="module")
@@ -30,10 +32,15 @@ def planned(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """paper-cell planned (collision-free) and paper planned (collides in that cell), each
     exported as a servoj program."""
     root = tmp_path_factory.mktemp("cell")
+    # paper in the branch its plan has taken (the four shoulder- branches tie to 1e-10 s: which
+    # wins is rounding, and the elbow+ ones take the upper arm through paper-cell's table)
+    paper = root / "paper-pinned.toml"
+    text = (CELL.parent / "paper.toml").read_text()
+    paper.write_text(text.replace("[robot]\n", f"[robot]\nik_branch = {PAPER_BRANCH}\n", 1))
     out = {}
-    for name in ("paper-cell", "paper"):
+    for name, spec in (("paper-cell", "paper-cell"), ("paper", str(paper))):
         csv = root / f"{name}.csv"
-        assert main(["plan", name, "--out", str(csv), "--quiet"]) == 0
+        assert main(["plan", spec, "--out", str(csv), "--quiet"]) == 0
         prog = root / f"{name}.script"
         assert (
             main(["export", "urscript", str(csv), "--controller", "cb3", "--out", str(prog)]) == 0
