@@ -57,18 +57,20 @@ def basis_matrix(knots: ArrayLike, degree: int, s: ArrayLike, order: int = 0) ->
     # span index k with u[k] <= x < u[k+1]; the last span is closed at the end
     k = np.sum(u[..., None, :] <= x[..., :, None], axis=-1) - 1
     k = np.clip(k, degree, n_ctrl - 1)
-    # Cox-de Boor, vectorized: vals[..., j] is N_{k-r+j, r}
+    # Cox-de Boor, vectorized: vals[..., j] is N_{k-r+j, r}; knots gathered by flat index
+    flat_u = np.ascontiguousarray(u).reshape(-1)
+    k_flat = k + (np.arange(flat_u.size // m) * m).reshape(lead + (1,))
     vals = np.ones(x.shape + (1,))
-    for r in range(1, q + 1):
+    xj = x[..., None]
+    for r in range(1, q + 1):  # the r terms of a degree at once: the same sums, fewer calls
+        i = (k_flat - r + 1)[..., None] + np.arange(r)
+        ui = np.take(flat_u, i)
+        uir = np.take(flat_u, i + r)
+        den = uir - ui
+        w = np.where(den > 0, (xj - ui) / np.where(den > 0, den, 1.0), 0.0)
         new = np.zeros(x.shape + (r + 1,))
-        for j in range(r):
-            i = k - r + j + 1
-            ui = np.take_along_axis(u, i, axis=-1)
-            uir = np.take_along_axis(u, i + r, axis=-1)
-            den = uir - ui
-            w = np.where(den > 0, (x - ui) / np.where(den > 0, den, 1.0), 0.0)
-            new[..., j + 1] += w * vals[..., j]
-            new[..., j] += (1.0 - w) * vals[..., j]
+        new[..., 1:] = w * vals
+        new[..., :-1] += (1.0 - w) * vals
         vals = new
     n_q = m - q - 1
     full = np.zeros(x.shape + (n_q,))
@@ -267,11 +269,12 @@ def evaluate_derivatives(
     k = np.sum(u[..., None, :] <= x[..., :, None], axis=-1) - 1
     k = np.clip(k, degree, n_ctrl - 1)
     lead = k.shape[:-1]
-    flat_u = u.reshape((-1, m)) if u.ndim > 1 else u[None]
-    bidx = np.arange(flat_u.shape[0]).reshape(lead + (1,)) if u.ndim > 1 else 0
+    # gathers by flat index (np.take): fancy indexing with a batch index array is slower
+    flat_u = np.ascontiguousarray(u).reshape(-1)
+    u_offset = (np.arange(flat_u.size // m) * m).reshape(lead + (1,)) if u.ndim > 1 else 0
 
     def knot(i: NDArray[np.int_]) -> FloatArray:
-        return flat_u[bidx, i] if u.ndim > 1 else u[i]
+        return np.take(flat_u, i + u_offset)
 
     vals_by_degree: dict[int, FloatArray] = {0: np.ones(x.shape + (1,))}
     vals = vals_by_degree[0]
@@ -296,8 +299,10 @@ def evaluate_derivatives(
         v = vals_by_degree[q]
         idx = (k - q - c)[..., None] + np.arange(q + 1)  # indices into d
         if pts.ndim > 2:
-            flat_d = d.reshape(-1, d.shape[-2], d.shape[-1])
-            gathered = flat_d[np.arange(flat_d.shape[0]).reshape(tuple(lead) + (1, 1)), idx]
+            n_d = d.shape[-2]
+            rows_d = np.ascontiguousarray(d).reshape(-1, d.shape[-1])
+            offset = (np.arange(rows_d.shape[0] // n_d) * n_d).reshape(tuple(lead) + (1, 1))
+            gathered = np.take(rows_d, idx + offset, axis=0)
         else:
             gathered = d[idx]
         out.append(np.einsum("...j,...jd->...d", v, gathered))

@@ -29,10 +29,18 @@ from .bspline import (
     interpolation_matrix,
 )
 from .errors import PlannerError, UnreachablePoseError
-from .ik import ALL_BRANCHES, Branch, ik_branch, ik_flags
+from .ik import ALL_BRANCHES, Branch, ik_branch, ik_flags, ik_rows
 from .jerk import joint_jerk, pose_twist_jet
-from .kinematics import frame_chain, jacobian, jacobian_and_dot, jacobian_from_frames
-from .orientation import angular_rate_matrix, angular_rate_matrix_dot, from_matrix, to_matrix
+from .joint_rates import joint_rates_rows
+from .kinematics import frame_chain, jacobian, jacobian_from_frames
+from .orientation import (
+    angular_rate_matrix,
+    angular_rate_matrix_dot,
+    angular_rates_rows,
+    from_matrix,
+    matrix_rows,
+    to_matrix,
+)
 from .reach import reach_shortfall
 from .robot import RobotModel
 from .so3 import pose_rotvec_to_matrix, rotvec_to_matrix
@@ -270,9 +278,28 @@ class PathProblem:
         ``branches[b]`` with ratios ``i``; with ``paired`` one entry per ratio vector, ratios
         ``i`` in branch ``branches[i]``. ``q_reference`` (6,) picks the 2 pi offset of the start.
         """
-        knots, ctrl, bp = self.spline(ratios)
+        r = np.atleast_2d(np.asarray(ratios, dtype=float))
+        uniq, inverse = np.unique(r, axis=0, return_inverse=True)
+        if uniq.shape[0] == r.shape[0]:
+            knots, ctrl, bp = self.spline(r)
+            u = sample_parameters(bp, per_span)
+            return self.evaluate(knots, ctrl, u, branches, q_reference, paired=paired)
+        # the same ratios in several branches (an optimizer's batch): one spline each
+        inverse = inverse.reshape(-1)
+        knots, ctrl, bp = self.spline(uniq)
         u = sample_parameters(bp, per_span)
-        return self.evaluate(knots, ctrl, u, branches, q_reference, paired=paired)
+        derivs = self.pose_derivatives(knots, ctrl, u)
+        return self.evaluate(
+            knots[inverse], ctrl[inverse], u[inverse], branches, q_reference, paired=paired,
+            derivs=[d[inverse] for d in derivs],
+        )  # fmt: skip
+
+    def pose_derivatives(
+        self, knots: FloatArray, ctrl: FloatArray, u: FloatArray
+    ) -> list[FloatArray]:
+        """Pose-space samples and derivatives up to 2 (3 with jerk), (batch, S, 6) each, of
+        splines (knots (batch, m), control points (batch, n_ctrl, 6)) at ``u`` (batch, S)."""
+        return evaluate_derivatives(knots, ctrl, self.degree, u, 3 if self.with_jerk else 2)
 
     def evaluate(
         self,
@@ -283,10 +310,15 @@ class PathProblem:
         q_reference: ArrayLike | None = None,
         *,
         paired: bool = False,
+        derivs: Sequence[FloatArray] | None = None,
     ) -> PathSamples:
         """Evaluate given splines (batch) at parameters ``u`` (batch, S) for each branch
-        (branch-major), or with ``paired`` spline ``i`` in branch ``branches[i]`` only."""
-        derivs = evaluate_derivatives(knots, ctrl, self.degree, u, 3 if self.with_jerk else 2)
+        (branch-major), or with ``paired`` spline ``i`` in branch ``branches[i]`` only.
+
+        ``derivs``: the splines' pose-space samples and derivatives at ``u`` when already
+        known (:meth:`pose_derivatives`), (batch, S, 6) each."""
+        if derivs is None:
+            derivs = self.pose_derivatives(knots, ctrl, u)
         pose, pose_d, pose_dd = derivs[:3]
         flags = np.array([[b.shoulder, b.wrist, b.elbow] for b in branches], dtype=float)
         if paired:
@@ -301,28 +333,42 @@ class PathProblem:
         def tile(a: FloatArray) -> FloatArray:
             return np.concatenate([a] * nb, axis=0) if nb > 1 else a
 
-        tf = tile(self.flange_transforms(pose))
-        q = ik_flags(self.robot, tf, flags[..., 0], flags[..., 1], flags[..., 2])
-        missing = np.isnan(q)
-        q = np.unwrap(np.where(missing, 0.0, q), axis=-2)
+        # branch-independent (once per path): TCP orientation and position, twist and rate,
+        # component-major (components, batch * S); then every branch's IK and joint rates
+        batch, n_s = u.shape
+        rows = [np.ascontiguousarray(d.reshape(-1, 6).T) for d in (pose, pose_d, pose_dd)]
+        w, w_d = angular_rates_rows(self.rotation, rows[0][3:], rows[1][3:], rows[2][3:])
+        twist = np.concatenate([rows[1][:3], w])
+        acc = np.concatenate([rows[2][:3], w_d])
+        twist, acc = np.tile(twist, nb), np.tile(acc, nb)
+        flag_rows = np.repeat(flags[:, 0, :], n_s, axis=0).T  # (3, nb * batch * S)
+        if self.robot.has_ur_structure:
+            rot = np.tile(matrix_rows(self.rotation, rows[0][3:]), nb)
+            q_rows = ik_rows(self.robot, rot, np.tile(rows[0][:3], nb), *flag_rows)
+        else:  # a calibrated arm: the refined IK of 4x4 poses
+            tf = tile(self.flange_transforms(pose))
+            q_4x4 = ik_flags(self.robot, tf, flags[..., 0], flags[..., 1], flags[..., 2])
+            q_rows = np.ascontiguousarray(q_4x4.reshape(-1, 6).T)
+        q_rows = q_rows.reshape(6, nb * batch, n_s)
+        missing = np.isnan(q_rows)
+        q_rows = _unwrap_ik(np.where(missing, 0.0, q_rows))
         ref = np.zeros(6) if q_reference is None else np.asarray(q_reference, dtype=float)
-        q = q + 2.0 * np.pi * np.round((ref - q[..., :1, :]) / (2.0 * np.pi))
-        q = np.where(missing, np.nan, q)
-        e, e_d = self.twist_maps(pose, pose_d)
-        twist = np.concatenate([pose_d[..., :3], _mv(e, pose_d[..., 3:])], axis=-1)
-        acc = np.concatenate(
-            [pose_dd[..., :3], _mv(e, pose_dd[..., 3:]) + _mv(e_d, pose_d[..., 3:])], axis=-1
+        q_rows = q_rows + 2.0 * np.pi * np.round(
+            (ref[:, None, None] - q_rows[..., :1]) / (2.0 * np.pi)
         )
-        twist, acc = tile(twist), tile(acc)
-        q_safe = np.where(missing, REGULAR_CONFIGURATION_RAD, q)
+        q_safe = np.where(missing, REGULAR_CONFIGURATION_RAD[:, None, None], q_rows)
+        q_rows = np.where(missing, np.nan, q_rows)
         with np.errstate(all="ignore"):
-            frames = frame_chain(self.robot, q_safe)
-            jac = jacobian_from_frames(frames)
-            q_d = _solve(jac, twist)
-            _, jd = jacobian_and_dot(self.robot, q_safe, np.nan_to_num(q_d), frames)
-            q_dd = _solve(jac, acc - _mv(jd, q_d))
+            qd_rows, qdd_rows = joint_rates_rows(self.robot, q_safe.reshape(6, -1), twist, acc)
+            q, q_d, q_dd = (
+                np.ascontiguousarray(r.reshape(6, nb * batch, n_s).transpose(1, 2, 0))
+                for r in (q_rows, qd_rows, qdd_rows)
+            )
             pose_ddd = q_ddd = None
             if self.with_jerk:
+                q_safe_std = np.ascontiguousarray(q_safe.transpose(1, 2, 0))
+                frames = frame_chain(self.robot, q_safe_std)
+                jac = jacobian_from_frames(frames)
                 pose_ddd = derivs[3]
                 _, _, twist_jerk = pose_twist_jet(self.rotation, pose, pose_d, pose_dd, pose_ddd)
                 q_ddd = joint_jerk(
@@ -376,16 +422,25 @@ def _mv(m: FloatArray, v: FloatArray) -> FloatArray:
     return np.einsum("...ij,...j->...i", m, v)
 
 
-def _solve(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Batched ``a^-1 b``; singular matrices give inf rows instead of raising."""
-    try:
-        solved: FloatArray = np.asarray(np.linalg.solve(a, b[..., None])[..., 0], dtype=np.float64)
-        return solved
-    except np.linalg.LinAlgError:
-        out = np.full(b.shape, np.inf, dtype=np.float64)
-        ok = np.abs(np.linalg.det(a)) > 1e-300
-        out[ok] = np.linalg.solve(a[ok], b[ok][..., None])[..., 0]
-        return out
+def _unwrap_ik(q: FloatArray) -> FloatArray:
+    """``np.unwrap(q, axis=-1)`` of IK angles (wrapped to [-pi, pi), so every step is within
+    (-2 pi, 2 pi)): the step's remainder by one shift of 2 pi instead of np.mod (the same
+    floats, as :func:`planner.ik._wrap_ik`), the rest as numpy computes it. Steps outside
+    that range take ``np.unwrap``."""
+    dd = np.diff(q, axis=-1)
+    x = dd + np.pi
+    with np.errstate(invalid="ignore"):
+        if np.any((x < -2.0 * np.pi) | (x >= 4.0 * np.pi)):
+            return np.asarray(np.unwrap(q, axis=-1), dtype=np.float64)
+        x = np.where(x < 0.0, x + 2.0 * np.pi, x)
+        x = np.where(x >= 2.0 * np.pi, x - 2.0 * np.pi, x)
+    ddmod = x - np.pi
+    np.copyto(ddmod, np.pi, where=(ddmod == -np.pi) & (dd > 0))
+    ph_correct = ddmod - dd
+    np.copyto(ph_correct, 0, where=np.abs(dd) < np.pi)
+    up = np.array(q, copy=True, dtype=np.float64)
+    up[..., 1:] = q[..., 1:] + ph_correct.cumsum(axis=-1)
+    return up
 
 
 def check_key_poses(
