@@ -29,6 +29,7 @@ from .feasibility import POWERS, UnitRatios
 from .ik import ALL_BRANCHES, Branch, ik_branch
 from .limits import Limits
 from .optimize import (
+    TIE_S,
     Evaluator,
     GeneticSettings,
     IterationCallback,
@@ -145,6 +146,16 @@ def branch_preference(scenario: Scenario, branches: list[Branch]) -> list[Branch
     return sorted(table, key=key)
 
 
+def _preferred_branch(
+    scenario: Scenario, branches: list[Branch], durations_s: FloatArray
+) -> Branch:
+    """The branch of least duration (``durations_s`` (len(branches),) s, one per branch), ties
+    within :data:`planner.optimize.TIE_S` going to :func:`branch_preference`'s first."""
+    least = float(np.min(durations_s))
+    by_branch = dict(zip(branches, durations_s.tolist(), strict=True))
+    return next(b for b in branch_preference(scenario, branches) if by_branch[b] <= least + TIE_S)
+
+
 class _Stage:
     """Counts the steps of one optimizer stage for a :data:`ProgressCallback`."""
 
@@ -235,12 +246,11 @@ def plan(
         _check_reachable_duration(screen, branches, starts.shape[0], scenario)
     history: tuple[float, ...] = ()
     if opts.intervals_s is not None:
-        order = np.argsort(t_screen[:, 0])
-        branch = branches[int(order[0])]
+        branch = _preferred_branch(scenario, branches, t_screen[:, 0])
         ratios = starts[0]
         duration = float(np.sum(opts.intervals_s))
     elif opts.optimizer == "ga":
-        branch = branches[int(np.argmin(np.min(t_screen, axis=1)))]
+        branch = _preferred_branch(scenario, branches, np.min(t_screen, axis=1))
         hi = max(opts.ga.interval_bounds_s[1], 1.5 * float(np.min(t_screen)) / n_int)
         settings = GeneticSettings(
             **{**opts.ga.__dict__, "interval_bounds_s": (opts.ga.interval_bounds_s[0], hi)}

@@ -141,3 +141,16 @@ def test_a_follower_whose_rows_part_is_searched_on_its_own(monkeypatch) -> None:
     at_lead = float(check(merged[0].ratios[None, :], [follower.branch]).min_duration()[0])
     assert follower.duration_s < at_lead  # its own search went on from the lead's result
     assert follower.duration_s <= alone.duration_s * 1.005
+
+
+def test_the_ga_and_given_intervals_take_the_preferred_of_the_tied_branches() -> None:
+    """The GA searches one branch and given intervals are checked in one: the least screened
+    duration's, ties going to branch_preference's order like the exact optimizer's."""
+    from planner.optimize import GeneticSettings
+    from planner.options import PlanOptions
+
+    scenario = load_scenario("paper")
+    exact = plan(scenario).branch
+    ga = plan(scenario, PlanOptions(optimizer="ga", ga=GeneticSettings(generations=3))).branch
+    given = plan(scenario, PlanOptions(intervals_s=(2.7, 1.1, 1.2, 1.5, 1.7))).branch
+    assert ga == given == exact == ALL_BRANCHES[7]
