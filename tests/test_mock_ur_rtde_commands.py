@@ -132,7 +132,9 @@ def test_movej_path_with_blends_moves_through_every_waypoint(tmp_path: Path) -> 
         assert control.moveJ(path)
         elapsed_s = time.monotonic() - t0
         assert elapsed_s > 0.9 * expected_s, f"moveJ(path) returned after {elapsed_s:.2f} s"
-        assert receive.getActualQ() == WAYPOINTS[-1]
+        # the move is done; the receive interface's latest package may be one tick older
+        wait_for(lambda: receive.getActualQ() == WAYPOINTS[-1], TIMEOUT_UNIT_S,
+                 "actual_q at the last waypoint")  # fmt: skip
     recorded = [c for c in read_commands(record) if c.command == "moveJ_path"]
     assert [list(c.q_rad) for c in recorded] == WAYPOINTS  # point by point, as sent
     assert [c.extra["blend"] for c in recorded] == [0.02, 0.02, 0.0]
@@ -167,7 +169,9 @@ def test_movel_path_and_async_path_progress(tmp_path: Path) -> None:
             assert time.monotonic() < deadline
             time.sleep(0.005)
         assert seen >= {1, 2} and seen <= {0, 1, 2}
-        assert receive.getActualQ() == WAYPOINTS[-1]
+        # the move is done; the receive interface's latest package may be one tick older
+        wait_for(lambda: receive.getActualQ() == WAYPOINTS[-1], TIMEOUT_UNIT_S,
+                 "actual_q at the last waypoint")  # fmt: skip
     recorded = [c for c in read_commands(record) if c.command == "moveL_path"]
     assert [list(c.q_rad) for c in recorded] == [p.tolist() for p in poses]
     states = joint_states(record)
