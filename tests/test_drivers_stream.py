@@ -80,7 +80,10 @@ def test_servoj_rt_priority_reaches_the_worker(tmp_path: Path) -> None:
         r = run_urtraj("stream", str(csv), "--host", mock.host, "--via", "servoj",
                        "--rt-priority", "3", "--record", str(run_rec),
                        timeout_s=6 * TIMEOUT_UNIT_S)  # fmt: skip
-    assert r.returncode == 0, r.stderr
+    # what is tested is the scheduling both processes got, logged before the stream starts; a
+    # VM that stalls the PC past ur_rtde's watchdog ends the run as it must (exit 4, named)
+    stalled = r.returncode == 4 and "(the PC stalled)" in r.stderr
+    assert r.returncode == 0 or stalled, r.stderr
     texts = [m.message["message"] for m in read_messages(run_rec).on_topic("/events")]
     mine = [t for t in texts if "SCHED_FIFO 3" in t and not t.startswith("servoJ worker")]
     worker = [t for t in texts if t.startswith("servoJ worker scheduling")]
