@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .bspline import evaluate_derivatives
 from .errors import UnreachablePoseError
-from .feasibility import UnitRatios, cubic_velocity_peaks, merge_maxima, unit_ratios
+from .feasibility import UnitRatios, cubic_velocity_peaks, merge_maxima, sorted_unique, unit_ratios
 from .ik import Branch
 from .limits import Limits
 from .path import PathProblem
@@ -145,7 +145,7 @@ def _with_span_peaks(
     breakpoints that are grid samples (what :func:`unit_ratios` does on a whole grid)."""
     if mode != "exact" or problem.degree != 3:
         return ratios
-    u_bp = u[np.isin(u, np.unique(knots[0]))][None, :]
+    u_bp = u[np.isin(u, sorted_unique(knots[0]))][None, :]
     _, pose_d, pose_dd = evaluate_derivatives(knots, ctrl, problem.degree, u_bp, 2)
     peaks = cubic_velocity_peaks(u_bp, pose_d, pose_dd, limits)
     return merge_maxima(ratios, peaks)

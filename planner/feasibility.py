@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .bspline import basis_matrix, derivative_control_points
 from .kinematics import jacobian, jacobian_dot
@@ -278,6 +278,16 @@ def cartesian_ratios(
     return values, where
 
 
+def sorted_unique(values: ArrayLike) -> FloatArray:
+    """``np.unique(values)`` (flattened, sorted, NaN-free input) without the import of
+    ``numpy.ma`` that ``np.unique`` triggers (about 10 ms of a CLI's start-up)."""
+    s = np.sort(np.asarray(values, dtype=float), axis=None)
+    keep = np.empty(s.shape, dtype=bool)
+    keep[:1] = True
+    np.not_equal(s[1:], s[:-1], out=keep[1:])
+    return s[keep]
+
+
 def _cubic_velocity_max(
     problem: PathProblem,
     u: FloatArray,
@@ -291,7 +301,7 @@ def _cubic_velocity_max(
     if problem.degree != 3 or not span_peaks:
         return best, best_u
     # breakpoints are samples
-    bp = np.unique(knots[0])
+    bp = sorted_unique(knots[0])
     is_bp = np.isin(u[0], bp)
     pk, pk_u = _span_peaks(u[:, is_bp], pose_d[:, is_bp, :], pose_dd[:, is_bp, :], limits)
     better = pk > best

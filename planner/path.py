@@ -29,7 +29,7 @@ from .bspline import (
     interpolation_matrix,
 )
 from .errors import PlannerError, UnreachablePoseError
-from .ik import ALL_BRANCHES, Branch, ik_branch, ik_flags, ik_rows
+from .ik import ALL_BRANCHES, Branch, ik_flags, ik_rows
 from .jerk import joint_jerk, pose_twist_jet
 from .joint_rates import joint_rates_rows
 from .kinematics import frame_chain, jacobian, jacobian_from_frames
@@ -452,10 +452,18 @@ def check_key_poses(
     """Raise :class:`UnreachablePoseError` naming the first key pose that no candidate branch
     reaches away from a singularity (out of reach, or wrist/elbow/shoulder singular)."""
     t = pose_rotvec_to_matrix(key_poses)
-    for i, name in enumerate(names):
-        sols = np.stack([ik_branch(robot, t[i], b) for b in branches])
-        ok = np.all(np.isfinite(sols), axis=-1)
-        if not np.any(ok):
+    # every key pose in every branch at once: (n, branches, 6) joints, then one batched SVD
+    flags = np.array([[b.shoulder, b.wrist, b.elbow] for b in branches], dtype=float)
+    n, nb = t.shape[0], flags.shape[0]
+    f = np.broadcast_to(flags, (n, nb, 3))
+    sols = ik_flags(robot, np.repeat(t[:, None], nb, axis=1), f[..., 0], f[..., 1], f[..., 2])
+    ok = np.all(np.isfinite(sols), axis=-1)  # (n, branches)
+    q_safe = np.where(ok[..., None], sols, REGULAR_CONFIGURATION_RAD)
+    sigma = np.linalg.svd(jacobian(robot, q_safe), compute_uv=False)[..., -1]
+    singular = np.all(~ok | (sigma < SINGULARITY_SIGMA), axis=1)  # (n,)
+    for i in np.flatnonzero(singular)[:1].tolist():  # the first such key pose
+        name = names[i]
+        if not np.any(ok[i]):
             short = reach_shortfall(robot, t[i])
             how = (f" by {short.distance_m * 1e3:.1f} mm: {short.text}"
                    if short.distance_m > 0 and len(branches) == 8 else "")  # fmt: skip
@@ -466,22 +474,21 @@ def check_key_poses(
                 index=i, reason="out of reach",
                 distance_m=short.distance_m if how else float("nan"),
             )  # fmt: skip
-        sigma = np.linalg.svd(jacobian(robot, sols[ok]), compute_uv=False)[:, -1]
-        if np.all(sigma < SINGULARITY_SIGMA):
-            q = sols[ok][int(np.argmax(sigma))]
-            kind = (
-                "wrist"
-                if abs(np.sin(q[4])) < 1e-3
-                else "elbow"
-                if abs(np.sin(q[2])) < 1e-3
-                else "shoulder"
-            )
-            raise UnreachablePoseError(
-                f"key pose {name} is at a {kind} singularity of the {robot.name} "
-                f"(smallest Jacobian singular value {sigma.max():.2e})",
-                index=i,
-                reason=f"{kind} singularity",
-            )
+        reached = sigma[i][ok[i]]
+        q = sols[i][ok[i]][int(np.argmax(reached))]
+        kind = (
+            "wrist"
+            if abs(np.sin(q[4])) < 1e-3
+            else "elbow"
+            if abs(np.sin(q[2])) < 1e-3
+            else "shoulder"
+        )
+        raise UnreachablePoseError(
+            f"key pose {name} is at a {kind} singularity of the {robot.name} "
+            f"(smallest Jacobian singular value {reached.max():.2e})",
+            index=i,
+            reason=f"{kind} singularity",
+        )
 
 
 #: Smallest Jacobian singular value (m or rad per rad) accepted at a key pose.

@@ -25,7 +25,7 @@ from .errors import (
     ResourceLimitExceeded,
     UnreachablePoseError,
 )
-from .feasibility import POWERS, UnitRatios
+from .feasibility import POWERS, UnitRatios, sorted_unique
 from .ik import ALL_BRANCHES, Branch, ik_branch
 from .limits import Limits
 from .optimize import (
@@ -658,7 +658,7 @@ def _certify(
         n = int(round(total / period))
         grid = np.arange(n + 1) * period / total
         grid[-1] = 1.0
-        u = np.unique(np.concatenate([dense, grid]))
+        u = sorted_unique(np.concatenate([dense, grid]))
         rows = np.searchsorted(u, grid)
         cert = certify_path(
             problem, knots, ctrl, u, branch, scenario.limits, opts.feasibility, rows, q_ref,
