@@ -241,7 +241,7 @@ def cubic_velocity_peaks(
     the first two derivatives there. In each span p'' is linear, so |p'| peaks where p'' = 0.
     Returns ratios of ``cartesian_velocity`` only (0 for an axis without such a peak).
     """
-    pk, pk_u = _span_peaks(u_bp, pose_d, pose_dd, limits)
+    pk, pk_u = span_velocity_peaks(u_bp, pose_d, pose_dd, limits)
     valid = np.ones(u_bp.shape[0], dtype=bool)
     return UnitRatios({"cartesian_velocity": pk}, {"cartesian_velocity": pk_u}, valid)
 
@@ -303,12 +303,12 @@ def _cubic_velocity_max(
     # breakpoints are samples
     bp = sorted_unique(knots[0])
     is_bp = np.isin(u[0], bp)
-    pk, pk_u = _span_peaks(u[:, is_bp], pose_d[:, is_bp, :], pose_dd[:, is_bp, :], limits)
+    pk, pk_u = span_velocity_peaks(u[:, is_bp], pose_d[:, is_bp, :], pose_dd[:, is_bp, :], limits)
     better = pk > best
     return np.where(better, pk, best), np.where(better, pk_u, best_u)
 
 
-def _span_peaks(
+def span_velocity_peaks(
     ub: FloatArray, d1: FloatArray, d2: FloatArray, limits: Limits
 ) -> tuple[FloatArray, FloatArray]:
     """Largest |p'| / limit (batch, 6) inside the cubic spans between breakpoints ``ub``

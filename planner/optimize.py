@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .bounds import MAX_DURATION_S
-from .feasibility import POWERS, UnitRatios, cartesian_ratios, unit_ratios
+from .feasibility import POWERS, UnitRatios, sorted_unique, span_velocity_peaks, unit_ratios
 from .ik import Branch
 from .limits import Limits
 from .lp import solve_lp_sparse
@@ -639,25 +639,84 @@ def ga_verdicts(evaluate: Evaluator, branch: Branch, intervals_s: FloatArray) ->
     knots, ctrl, bp = problem.spline(ratios)
     u = sample_parameters(bp, evaluate.per_span)
     derivs = problem.pose_derivatives(knots, ctrl, u)
-    values, _ = cartesian_ratios(problem, u, knots, derivs[0], derivs[1], derivs[2], limits)
-    t_cart = np.zeros(sums.shape)
-    for name in CARTESIAN_STAGE:  # as UnitRatios.min_duration, on these rows only
-        k, worst = POWERS[name], np.max(values[name], axis=-1)
-        t_cart = np.where(worst > 1.0, np.inf, t_cart) if k == 0 else np.maximum(
-            t_cart, worst ** (1.0 / k))  # fmt: skip
+    t_cart = _cartesian_least_duration(problem, u, knots, derivs, limits)
     feasible = np.zeros(sums.shape, dtype=bool)
     evaluate.evaluations += sums.size
     rest = np.flatnonzero(~(t_cart > sums))
     group = max(1, EVALUATION_CHUNK_SAMPLES // u.shape[1])
+    plain = (
+        limits.safety is None and limits.cartesian_jerk is None and limits.joint_jerk_rad_s3 is None
+    )
     for lo in range(0, rest.size, group):
         idx = rest[lo : lo + group]
+        whole = idx.size == sums.size  # every vector passed: no gathers
         samples = problem.evaluate(
-            knots[idx], ctrl[idx], u[idx], [branch] * idx.size, evaluate.q_reference,
-            paired=True, derivs=[d[idx] for d in derivs],
+            knots if whole else knots[idx], ctrl if whole else ctrl[idx],
+            u if whole else u[idx], [branch] * idx.size, evaluate.q_reference, paired=True,
+            derivs=derivs if whole else [d[idx] for d in derivs],
         )  # fmt: skip
-        joint = unit_ratios(problem, samples, limits, evaluate.mode, cartesian=False)
-        feasible[idx] = np.maximum(t_cart[idx], joint.min_duration()) <= sums[idx]
+        if plain:  # the three joint rows only: their maxima, without where they are
+            t_joint = _joint_least_duration(problem, samples, limits)
+        else:
+            joint = unit_ratios(problem, samples, limits, evaluate.mode, cartesian=False)
+            t_joint = joint.min_duration()
+        feasible[idx] = np.maximum(t_cart[idx], t_joint) <= sums[idx]
     return feasible
+
+
+def _worst(per_sample: FloatArray) -> FloatArray:
+    """Largest ratio (batch,) over samples and axes of ``per_sample`` (batch, S, axes), inf
+    where any is NaN (as :func:`planner.feasibility.unit_ratios` counts NaN). A ratio of inf
+    stays inf (``unit_ratios`` stores the largest float): either is infeasible at any
+    duration, so the verdicts are the same."""
+    worst = np.max(per_sample, axis=(-2, -1))
+    return np.where(np.isnan(worst), np.inf, worst)
+
+
+def _least_from(worst: dict[str, FloatArray], shape: tuple[int, ...]) -> FloatArray:
+    """Least duration (s) from the worst ratio of each row, as :meth:`UnitRatios.min_duration`."""
+    t = np.zeros(shape)
+    for name, w in worst.items():
+        k = POWERS[name]
+        t = np.where(w > 1.0, np.inf, t) if k == 0 else np.maximum(t, w ** (1.0 / k))
+    return t
+
+
+def _cartesian_least_duration(
+    problem: PathProblem, u: FloatArray, knots: FloatArray, derivs: Sequence[FloatArray],
+    limits: Limits,
+) -> FloatArray:  # fmt: skip
+    """Least duration (batch,) s over the rows of :data:`CARTESIAN_STAGE` (the maxima of
+    :func:`planner.feasibility.cartesian_ratios`, without where they are; NaN counts as inf)
+    of pose samples ``derivs`` (orders 0-2, (batch, S, 6) each) at ``u`` (batch, S)."""
+    pose, pose_d, pose_dd = derivs[:3]
+    velocity = np.max(np.abs(pose_d) / limits.cartesian_velocity, axis=-2)  # (batch, 6)
+    if problem.degree == 3:  # the cubic spans' closed-form peaks (breakpoints are samples)
+        is_bp = np.isin(u[0], sorted_unique(knots[0]))
+        peaks, _ = span_velocity_peaks(
+            u[:, is_bp], pose_d[:, is_bp, :], pose_dd[:, is_bp, :], limits
+        )
+        velocity = np.where(peaks > velocity, peaks, velocity)
+    worst_v = np.max(velocity, axis=-1)
+    worst = {
+        "position_range": _worst(np.abs(pose[..., :3]) / limits.cartesian_position_m),
+        "cartesian_velocity": np.where(np.isnan(worst_v), np.inf, worst_v),
+        "cartesian_acceleration": _worst(np.abs(pose_dd) / limits.cartesian_acceleration),
+    }
+    return _least_from(worst, pose.shape[:1])
+
+
+def _joint_least_duration(problem: PathProblem, samples: PathSamples, limits: Limits) -> FloatArray:
+    """Least duration (batch,) s over the joint rows of :func:`planner.feasibility.unit_ratios`
+    (position, velocity, acceleration; no jerk or safety limits), inf for invalid paths."""
+    lo, hi = problem.robot.joint_min, problem.robot.joint_max
+    centre, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
+    worst = {
+        "joint_position": _worst(np.abs(samples.q - centre) / half),
+        "joint_velocity": _worst(np.abs(samples.q_d) / limits.joint_velocity_rad_s),
+        "joint_acceleration": _worst(np.abs(samples.q_dd) / limits.joint_acceleration_rad_s2),
+    }
+    return np.where(samples.valid, _least_from(worst, samples.valid.shape), np.inf)
 
 
 def optimize_ga(

@@ -262,3 +262,21 @@ def test_ik_unwrap_is_numpys() -> None:
         assert np.array_equal(_unwrap_ik(q), np.unwrap(q, axis=-1))
     wide = wrapped * 3.0  # steps beyond 2 pi: numpy's own
     assert np.array_equal(_unwrap_ik(wide), np.unwrap(wide, axis=-1))
+
+
+def test_ga_verdicts_equal_the_whole_evaluation_in_every_branch() -> None:
+    """Every IK branch of paper (some leave the workspace or meet a singularity: invalid
+    paths), durations from far too short to long: the verdicts from the rows' maxima are the
+    whole evaluation's."""
+    sc = load_scenario("paper")
+    problem = problem_for_scenario(sc)
+    evaluate = Evaluator(problem, sc.limits, "exact", sc.start_configuration_rad, per_span=8)
+    pop = np.random.default_rng(15).uniform(0.3, 5.0, size=(40, sc.key_poses.shape[0] - 1))
+    sums = pop.sum(axis=1)
+    invalid = 0
+    for branch in ALL_BRANCHES:
+        whole_ratios = evaluate(pop / sums[:, None], [branch])
+        whole = whole_ratios.min_duration() <= sums
+        invalid += int((~whole_ratios.valid).sum())
+        assert np.array_equal(ga_verdicts(evaluate, branch, pop), whole), branch.label
+    assert invalid > 0
