@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from planner.calibration import ArmCalibration
-from planner.feasibility import POWERS, cartesian_ratios
+from planner.feasibility import POWERS, cartesian_ratios, sorted_unique
 from planner.ik import ALL_BRANCHES, ik_rows
 from planner.joint_rates import cross_rows, joint_rates
 from planner.kinematics import forward_kinematics, jacobian, jacobian_dot
@@ -280,3 +280,10 @@ def test_ga_verdicts_equal_the_whole_evaluation_in_every_branch() -> None:
         invalid += int((~whole_ratios.valid).sum())
         assert np.array_equal(ga_verdicts(evaluate, branch, pop), whole), branch.label
     assert invalid > 0
+
+
+def test_sorted_unique_is_numpys_unique() -> None:
+    rng = np.random.default_rng(16)
+    for a in (rng.integers(0, 5, 40).astype(float) / 4.0, rng.uniform(size=(3, 7)),
+              np.array([0.0, -0.0, 0.0, 1.0]), np.array([2.0])):  # fmt: skip
+        assert np.array_equal(sorted_unique(a), np.unique(a))

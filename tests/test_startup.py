@@ -116,3 +116,34 @@ def test_other_commands_import_only_what_they_use(
 ) -> None:
     names = _imported([str(paper_csv) if a == "{csv}" else a for a in args], tmp_path)
     assert not names & (set(HEAVY) - set(allowed)), sorted(names & set(HEAVY))
+
+
+def _imported_modules(args: list[str], cwd: Path) -> set[str]:
+    """Full names of every module ``python -m urtraj.cli ARGS`` imports."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "urtraj.cli", *args],
+        cwd=cwd, env=env, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return {
+        line.rsplit("|", 1)[1].strip()
+        for line in proc.stderr.splitlines()
+        if line.startswith("import time:") and line.count("|") == 2
+    }
+
+
+@pytest.mark.parametrize("optimizer", ["exact", "ga"])
+def test_plan_imports_no_scipy_nor_numpy_ma(tmp_path: Path, optimizer: str) -> None:
+    """scipy (only long interpolation systems need it) and numpy.ma (``np.unique`` imports it:
+    ~10 ms) stay out of planning the paper; the GA needs no LP solver either."""
+    out = tmp_path / "paper.csv"
+    args = ["plan", "paper", "--optimizer", optimizer, "--quiet", "--out", str(out)]
+    if optimizer == "ga":
+        args += ["--seed", "0"]
+    names = _imported_modules(args, tmp_path)
+    assert out.is_file() and "planner.plan" in names
+    assert not {n for n in names if n.split(".")[0] == "scipy"}, sorted(names)
+    assert "numpy.ma" not in names, sorted(n for n in names if n.startswith("numpy"))
+    if optimizer == "ga":
+        assert "highspy" not in names
