@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .bspline import basis_matrix, derivative_control_points
 from .kinematics import jacobian, jacobian_dot
@@ -241,7 +241,7 @@ def cubic_velocity_peaks(
     the first two derivatives there. In each span p'' is linear, so |p'| peaks where p'' = 0.
     Returns ratios of ``cartesian_velocity`` only (0 for an axis without such a peak).
     """
-    pk, pk_u = _span_peaks(u_bp, pose_d, pose_dd, limits)
+    pk, pk_u = span_velocity_peaks(u_bp, pose_d, pose_dd, limits)
     valid = np.ones(u_bp.shape[0], dtype=bool)
     return UnitRatios({"cartesian_velocity": pk}, {"cartesian_velocity": pk_u}, valid)
 
@@ -278,6 +278,16 @@ def cartesian_ratios(
     return values, where
 
 
+def sorted_unique(values: ArrayLike) -> FloatArray:
+    """``np.unique(values)`` (flattened, sorted, NaN-free input) without the import of
+    ``numpy.ma`` that ``np.unique`` triggers (about 10 ms of a CLI's start-up)."""
+    s = np.sort(np.asarray(values, dtype=float), axis=None)
+    keep = np.empty(s.shape, dtype=bool)
+    keep[:1] = True
+    np.not_equal(s[1:], s[:-1], out=keep[1:])
+    return s[keep]
+
+
 def _cubic_velocity_max(
     problem: PathProblem,
     u: FloatArray,
@@ -291,14 +301,14 @@ def _cubic_velocity_max(
     if problem.degree != 3 or not span_peaks:
         return best, best_u
     # breakpoints are samples
-    bp = np.unique(knots[0])
+    bp = sorted_unique(knots[0])
     is_bp = np.isin(u[0], bp)
-    pk, pk_u = _span_peaks(u[:, is_bp], pose_d[:, is_bp, :], pose_dd[:, is_bp, :], limits)
+    pk, pk_u = span_velocity_peaks(u[:, is_bp], pose_d[:, is_bp, :], pose_dd[:, is_bp, :], limits)
     better = pk > best
     return np.where(better, pk, best), np.where(better, pk_u, best_u)
 
 
-def _span_peaks(
+def span_velocity_peaks(
     ub: FloatArray, d1: FloatArray, d2: FloatArray, limits: Limits
 ) -> tuple[FloatArray, FloatArray]:
     """Largest |p'| / limit (batch, 6) inside the cubic spans between breakpoints ``ub``
