@@ -60,32 +60,51 @@ def pose_twist_jet(
     return twist, acc, jerk
 
 
+def _exclusive_cumsum(a: FloatArray) -> FloatArray:
+    """Running sums over the last (joint) axis of the joints before each one, (3, ..., 6)."""
+    out = np.zeros_like(a)
+    np.cumsum(a[..., :-1], axis=-1, out=out[..., 1:])
+    return out
+
+
+def _cross_c(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross products of vectors stored component first, (3, ...) each."""
+    return np.stack(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 def flange_jerk_bias(frames: FloatArray, q_d: FloatArray, q_dd: FloatArray) -> FloatArray:
     """``2 J' q'' + J'' q'`` (..., 6): the flange twist jerk ``[j; zeta]`` when ``q''' = 0``.
+
+    The chain recursion (angular velocity ``w``, acceleration ``al`` and jerk ``ze`` summed
+    joint by joint, each axis ``z_i`` turning with the ``w`` of the joints before it) runs on
+    all six joints at once: every running sum is a cumulative sum over the joint axis, and
+    the vectors are held component first, (3, ..., 6), so that each product is contiguous.
 
     Args:
         frames: :func:`planner.kinematics.frame_chain` of ``q``, (..., 7, 4, 4).
         q_d, q_dd: joint velocity and acceleration (..., 6).
     """
-    z = frames[..., :6, :3, 2]
-    p = frames[..., :7, :3, 3]
-    shape = q_d.shape[:-1] + (3,)
-    w, al, ze = np.zeros(shape), np.zeros(shape), np.zeros(shape)
-    j = np.zeros(shape)
-    for i in range(6):
-        zi = z[..., i, :]
-        qd, qdd = q_d[..., i : i + 1], q_dd[..., i : i + 1]
-        zd = _cross(w, zi)
-        zdd = _cross(al, zi) + _cross(w, zd)
-        w = w + zi * qd
-        al = al + zd * qd + zi * qdd
-        ze = ze + zdd * qd + 2.0 * zd * qdd
-        r = p[..., i + 1, :] - p[..., i, :]
-        wr = _cross(w, r)
-        ar = _cross(al, r)
-        j = j + _cross(ze, r) + 2.0 * _cross(al, wr) + _cross(w, ar)
-        j = j + _cross(w, _cross(w, wr))
-    return np.concatenate([j, ze], axis=-1)
+    z = np.moveaxis(frames[..., :6, :3, 2], -1, 0)  # (3, ..., 6) joint axes
+    p = np.moveaxis(frames[..., :7, :3, 3], -1, 0)
+    r = p[..., 1:] - p[..., :-1]  # (3, ..., 6) link vectors
+    z = np.ascontiguousarray(z)
+    zq = z * q_d
+    w_in = _exclusive_cumsum(zq)  # w before joint i
+    zd = _cross_c(w_in, z)
+    dal = zd * q_d + z * q_dd
+    al_in = _exclusive_cumsum(dal)
+    zdd = _cross_c(al_in, z) + _cross_c(w_in, zd)
+    w = w_in + zq  # w after joint i
+    al = al_in + dal
+    ze = np.cumsum(zdd * q_d + 2.0 * zd * q_dd, axis=-1)
+    wr = _cross_c(w, r)
+    terms = _cross_c(ze, r) + 2.0 * _cross_c(al, wr) + _cross_c(w, _cross_c(al, r))
+    terms = terms + _cross_c(w, _cross_c(w, wr))
+    return np.concatenate(
+        [np.moveaxis(np.sum(terms, axis=-1), 0, -1), np.moveaxis(ze[..., 5], 0, -1)], axis=-1
+    )
 
 
 def joint_jerk(
