@@ -301,9 +301,9 @@ CORRIDOR_SLACK = 0.99
 MIN_TRUST = 1e-4
 #: The trust radius grows by TRUST_GROWTH after a step that gained more than GROW_RATIO of
 #: its prediction, and shrinks by REJECT_SHRINK after a rejected one.
-TRUST_GROWTH = 2.0
+TRUST_GROWTH = 3.0
 GROW_RATIO = 0.5
-REJECT_SHRINK = 0.3
+REJECT_SHRINK = 0.5
 #: Largest relative reduction of T one step may predict.
 MAX_SPEEDUP_PER_STEP = 0.2
 #: A step predicting less than this relative reduction of T ends the search (0.07 ms of 7 s;
