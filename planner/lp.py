@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
+from collections.abc import Hashable, Sequence
 from typing import Any
 
 import numpy as np
@@ -53,6 +54,44 @@ def _solver() -> Any:
     return h
 
 
+class WarmStart:
+    """The simplex basis of the last program solved with it, each row's status by its key.
+
+    A program of the same columns whose rows carry keys (:func:`solve_lp`'s ``row_keys``)
+    starts from it: the columns' statuses as they were, a row seen before as it was, a new row
+    basic (its slack free). HiGHS accepts the basis even when the count of basic variables no
+    longer matches (rows that were active left the program): it completes it itself. The
+    optimum does not depend on the start; only the simplex iterations to reach it do.
+    """
+
+    def __init__(self) -> None:
+        self.n_col = -1
+        self.col_status: list[Any] = []
+        self.row_status: dict[Hashable, Any] = {}
+
+    def basis(self, n_col: int, row_keys: Sequence[Hashable]) -> Any:
+        """The starting basis for ``n_col`` columns and these rows, or None without one."""
+        if n_col != self.n_col:
+            return None
+        import highspy
+
+        basic = highspy.HighsBasisStatus.kBasic
+        b = highspy.HighsBasis()
+        b.col_status = self.col_status
+        b.row_status = [self.row_status.get(k, basic) for k in row_keys]
+        n_basic = sum(st == basic for st in b.col_status) + sum(st == basic for st in b.row_status)
+        b.alien = n_basic != len(row_keys)
+        b.valid = True
+        return b
+
+    def keep(self, h: Any, n_col: int, row_keys: Sequence[Hashable]) -> None:
+        """Remember the basis ``h`` ended with."""
+        b = h.getBasis()
+        self.n_col = n_col
+        self.col_status = list(b.col_status)
+        self.row_status = dict(zip(row_keys, b.row_status, strict=True))
+
+
 def solve_lp(
     cost: FloatArray,
     a_ub: FloatArray,
@@ -64,14 +103,18 @@ def solve_lp(
     *,
     presolve: bool = True,
     scale: bool = True,
+    warm: WarmStart | None = None,
+    row_keys: Sequence[Hashable] | None = None,
 ) -> FloatArray | None:
     """``argmin cost . x`` s.t. ``a_ub x <= b_ub``, ``a_eq x = b_eq``, ``lower <= x <= upper``.
 
     ``a_ub`` (r, n) and ``a_eq`` (e, n) are dense (only their nonzeros reach the solver); bounds
     may be +-inf. ``presolve=False`` skips HiGHS's presolve (for dense programs it cannot
     shrink, where it costs more than it saves); ``scale=False`` its scaling of the simplex
-    (for programs whose rows are normalised already). Returns x (n,), or None when HiGHS does not
-    report an optimum.
+    (for programs whose rows are normalised already). ``warm`` with ``row_keys`` (one hashable
+    key per row, the inequalities' then the equalities', unique) starts the simplex from the
+    basis of the last program solved with the same ``warm`` and keeps this one's (see
+    :class:`WarmStart`). Returns x (n,), or None when HiGHS does not report an optimum.
     """
     rows = [a_ub] if a_eq is None else [a_ub, a_eq]
     a = np.vstack(rows) if len(rows) > 1 else a_ub
@@ -81,9 +124,12 @@ def solve_lp(
         lo_rows = np.concatenate([lo_rows, b_eq])
         hi_rows = np.concatenate([hi_rows, b_eq])
     col, row = np.nonzero(a.T)  # column-major order of the nonzeros
+    if warm is not None and (row_keys is None or len(row_keys) != a.shape[0]):
+        raise ValueError("a warm start needs one key per row")
+    start = (warm, row_keys) if warm is not None and row_keys is not None else None
     return _solve(
         cost, (row, col, a.T[col, row]), a.shape[0], lo_rows, hi_rows, lower, upper, presolve,
-        scale,
+        scale, start,
     )  # fmt: skip
 
 
@@ -117,8 +163,10 @@ def _solve(
     upper: FloatArray,
     presolve: bool,
     scale: bool,
+    start: tuple[WarmStart, Sequence[Hashable]] | None = None,
 ) -> FloatArray | None:
-    """HiGHS on the nonzeros ``(row, column, value)`` in column-major order."""
+    """HiGHS on the nonzeros ``(row, column, value)`` in column-major order, from the basis
+    of ``start`` (a warm start and the rows' keys) when given."""
     import highspy
 
     row, col, value = entries
@@ -140,7 +188,15 @@ def _solve(
     h.setOptionValue("presolve", "choose" if presolve else "off")
     h.setOptionValue("simplex_scale_strategy", _DEFAULT_SCALE if scale else 0)
     h.passModel(lp)
+    basis = None if start is None else start[0].basis(n, start[1])
+    if basis is not None:
+        h.setBasis(basis)
     h.run()
+    if basis is not None and h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        h.clearSolver()  # the verdict must not depend on the start: the program again, cold
+        h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         return None
+    if start is not None:
+        start[0].keep(h, n, start[1])
     return np.asarray(h.getSolution().col_value, dtype=np.float64)

@@ -34,7 +34,7 @@ from .bspline import evaluate_derivatives
 from .errors import PlannerError
 from .ik import Branch
 from .limits import Limits
-from .lp import solve_lp
+from .lp import WarmStart, solve_lp
 from .path import PathProblem
 from .smooth_terms import (
     ConstraintKind,
@@ -229,6 +229,7 @@ def optimize_smooth(
     extra: dict[tuple[int, int, int], float] = {}
     stalls = 0
     cache = _SampleCache()
+    warm = WarmStart()  # consecutive LPs share their columns and most rows
     for _ in range(settings.iterations):
         if on_iteration is not None:  # one call per iteration, with the best so far
             on_iteration(t_cur)
@@ -251,6 +252,7 @@ def optimize_smooth(
             trust,
             extra_rows,
             cache,
+            warm,
         )
         evaluations += 1
         if step is None:
@@ -371,8 +373,10 @@ def _lp_step(
     trust: float,
     extra_rows: ExtraRows | None = None,
     cache: _SampleCache | None = None,
+    warm: WarmStart | None = None,
 ) -> tuple[FloatArray, FloatArray, float] | None:
-    """One trust-region linear-programming step on the selected rows.
+    """One trust-region linear-programming step on the selected rows; the LP starts from
+    ``warm``'s basis (the previous step's) when given.
 
     Returns the trial (x, control points) with the key poses re-imposed exactly, and the
     predicted relative reduction of T; None when the LP fails.
@@ -439,7 +443,13 @@ def _lp_step(
         [np.full(nf, -trust * RATIO_TRUST), np.zeros(2 * nc), [-MAX_SPEEDUP_PER_STEP]]
     )
     upper = np.concatenate([np.full(nf, trust * RATIO_TRUST), np.full(2 * nc, trust), [1.0]])
-    v = solve_lp(cost, a_ub, b_ub, lower, upper, a_eq, -e[0], presolve=False, scale=False)
+    row_keys: list[object] = [*keys]
+    row_keys += [("extra", i) for i in range(a_ub.shape[0] - len(keys))]
+    row_keys += [("key", i) for i in range(a_eq.shape[0])]
+    v = solve_lp(
+        cost, a_ub, b_ub, lower, upper, a_eq, -e[0], presolve=False, scale=False, warm=warm,
+        row_keys=row_keys,
+    )  # fmt: skip
     if v is None:
         return None
     x = np.clip(x0 + v[:nf], -LOG_RATIO_BOUND, LOG_RATIO_BOUND)
