@@ -34,7 +34,7 @@ from .bspline import evaluate_derivatives
 from .errors import PlannerError
 from .ik import Branch
 from .limits import Limits
-from .lp import solve_lp
+from .lp import WarmStart, solve_lp
 from .path import PathProblem
 from .smooth_terms import (
     ConstraintKind,
@@ -229,6 +229,7 @@ def optimize_smooth(
     extra: dict[tuple[int, int, int], float] = {}
     stalls = 0
     cache = _SampleCache()
+    warm = WarmStart()  # consecutive LPs share their columns and most rows
     for _ in range(settings.iterations):
         if on_iteration is not None:  # one call per iteration, with the best so far
             on_iteration(t_cur)
@@ -251,6 +252,7 @@ def optimize_smooth(
             trust,
             extra_rows,
             cache,
+            warm,
         )
         evaluations += 1
         if step is None:
@@ -301,9 +303,9 @@ CORRIDOR_SLACK = 0.99
 MIN_TRUST = 1e-4
 #: The trust radius grows by TRUST_GROWTH after a step that gained more than GROW_RATIO of
 #: its prediction, and shrinks by REJECT_SHRINK after a rejected one.
-TRUST_GROWTH = 2.0
+TRUST_GROWTH = 3.0
 GROW_RATIO = 0.5
-REJECT_SHRINK = 0.3
+REJECT_SHRINK = 0.5
 #: Largest relative reduction of T one step may predict.
 MAX_SPEEDUP_PER_STEP = 0.2
 #: A step predicting less than this relative reduction of T ends the search (0.07 ms of 7 s;
@@ -371,8 +373,10 @@ def _lp_step(
     trust: float,
     extra_rows: ExtraRows | None = None,
     cache: _SampleCache | None = None,
+    warm: WarmStart | None = None,
 ) -> tuple[FloatArray, FloatArray, float] | None:
-    """One trust-region linear-programming step on the selected rows.
+    """One trust-region linear-programming step on the selected rows; the LP starts from
+    ``warm``'s basis (the previous step's) when given.
 
     Returns the trial (x, control points) with the key poses re-imposed exactly, and the
     predicted relative reduction of T; None when the LP fails.
@@ -439,7 +443,13 @@ def _lp_step(
         [np.full(nf, -trust * RATIO_TRUST), np.zeros(2 * nc), [-MAX_SPEEDUP_PER_STEP]]
     )
     upper = np.concatenate([np.full(nf, trust * RATIO_TRUST), np.full(2 * nc, trust), [1.0]])
-    v = solve_lp(cost, a_ub, b_ub, lower, upper, a_eq, -e[0], presolve=False, scale=False)
+    row_keys: list[object] = [*keys]
+    row_keys += [("extra", i) for i in range(a_ub.shape[0] - len(keys))]
+    row_keys += [("key", i) for i in range(a_eq.shape[0])]
+    v = solve_lp(
+        cost, a_ub, b_ub, lower, upper, a_eq, -e[0], presolve=False, scale=False, warm=warm,
+        row_keys=row_keys,
+    )  # fmt: skip
     if v is None:
         return None
     x = np.clip(x0 + v[:nf], -LOG_RATIO_BOUND, LOG_RATIO_BOUND)
