@@ -92,6 +92,12 @@ HOME_Q_RAD = (0.0, -1.5707963267948966, 1.5707963267948966, -1.5707963267948966,
 """Initial joint positions, rad: a reachable, non-singular "home" pose."""
 
 
+_DIGITAL_OUTPUT_FIELDS = tuple(
+    (f"{prefix}_digital_output_mask", f"{prefix}_digital_output", shift)
+    for prefix, shift in (("standard", 0), ("configurable", 8), ("tool", 16))
+)
+"""RTDE input mask and level fields of the digital outputs, with each bank's bit offset."""
+
 NEAR_PI_TRACE = -1.0 + 1e-6
 """Below this rotation-matrix trace (angle within ~1e-3 rad of pi) use the planner's log."""
 
@@ -257,15 +263,14 @@ class Controller:
     # ----------------------------------------------------------------- inputs
     def apply_inputs(self, values: Mapping[str, object], arrival_ns: int) -> None:
         """Write a client's input package: registers directly, digital/analog outputs masked."""
-        for name, value in values.items():
-            self.values[name] = value
+        self.values.update(values)
         self.kick_watchdog(values, arrival_ns)
         bits = int(self.values["actual_digital_output_bits"])  # type: ignore[call-overload]
-        for prefix, shift in (("standard", 0), ("configurable", 8), ("tool", 16)):
-            mask = values.get(f"{prefix}_digital_output_mask")
+        for mask_name, level_name, shift in _DIGITAL_OUTPUT_FIELDS:
+            mask = values.get(mask_name)
             if mask:
                 mask_i = int(mask) << shift  # type: ignore[call-overload]
-                level = int(values.get(f"{prefix}_digital_output", 0)) << shift  # type: ignore[call-overload]
+                level = int(values.get(level_name, 0)) << shift  # type: ignore[call-overload]
                 bits = (bits & ~mask_i) | (level & mask_i)
         self.values["actual_digital_output_bits"] = bits
         self.values["actual_configurable_digital_output_bits"] = (bits >> 8) & 0xFF

@@ -446,9 +446,6 @@ class MockRuntime:
         """One control tick at monotonic ``deadline_ns``: controller, journal, outputs."""
         c = self.controller
         c.tick(deadline_ns)
-        v = c.values
-        self.journal.state(deadline_ns, v["actual_q"], v["target_q"], v["target_qd"],  # type: ignore[arg-type]
-                           v["actual_TCP_pose"])  # type: ignore[arg-type]  # fmt: skip
         # clients that only read (receive interfaces) first, then those that also write
         # (control interfaces): a client acting on this tick's news (a move's DONE) finds the
         # same tick's state in its receive interface, not the one of the tick before
@@ -459,6 +456,11 @@ class MockRuntime:
                 self.journal.event("protocol_violation", f"{conn.label}: {exc}")
                 conn.drop()
         self._send_script_port_state(c.tick_count * period_ns)
+        # recorded after the clients have their packages: the recorder encodes a batch of
+        # states and setpoints every few ticks (drivers.wire.mcap_writer.DEFERRED_BATCH_RECORDS)
+        v = c.values
+        self.journal.state(deadline_ns, v["actual_q"], v["target_q"], v["target_qd"],  # type: ignore[arg-type]
+                           v["actual_TCP_pose"])  # type: ignore[arg-type]  # fmt: skip
 
     async def close(self) -> None:
         """Stop the program, close every server and client socket."""

@@ -187,6 +187,7 @@ class ServoSetpointChecker:
         self._last_q: FloatArray | None = None
         self._last_qd: FloatArray = np.zeros(6)
         self._qd_before_step: FloatArray | None = None  # a provisional velocity step
+        self._limit_lists: tuple[list[float], list[float], list[float]] | None = None
 
     @property
     def last_setpoint(self) -> FloatArray | None:
@@ -214,6 +215,12 @@ class ServoSetpointChecker:
         if not (math.isfinite(servo_time_s) and servo_time_s > 0):
             raise ValueError(f"servo time must be finite and > 0, got {servo_time_s}")
         q = np.array(q_rad, dtype=float)
+        if self._last_q is not None and self._qd_before_step is None:
+            qd_fast = self._within_limits(q.tolist(), servo_time_s)
+            if qd_fast is not None:  # the common case, decided in floats (see _within_limits)
+                self._last_q = q
+                self._last_qd = np.array(qd_fast)
+                return None
         violation = self.limits.position_violation(q)
         if violation is not None:
             return violation
@@ -239,6 +246,29 @@ class ServoSetpointChecker:
         self._last_q = q
         self._last_qd = qd
         return None
+
+    def _within_limits(self, q: list[float], servo_time_s: float) -> list[float] | None:
+        """The implied velocity (rad/s, 6 floats) when setpoint ``q`` (6 floats, rad) is within
+        the joint range, the speed and the acceleration limits after the last setpoint; None
+        when any check fails (then :meth:`check` decides with numpy, as it always did).
+
+        The same IEEE operations per joint as the numpy checks (``(q - last) / t``,
+        ``abs``, ``<=``), so both agree exactly; six floats cost a tenth of the dozen numpy
+        calls on six-element arrays, and this runs for every servo setpoint (500 Hz)."""
+        lim = self.limits
+        if self._limit_lists is None:
+            self._limit_lists = (
+                lim.joint_min_rad.tolist(), lim.joint_max_rad.tolist(),
+                lim.speed_limit_rad_s.tolist(),
+            )  # fmt: skip
+        lo, hi, vmax = self._limit_lists
+        amax = lim.acceleration_limit_rad_s2
+        last = self._last_q.tolist()  # type: ignore[union-attr]
+        qd = [(a - b) / servo_time_s for a, b in zip(q, last, strict=True)]
+        for x, x0, x1, v, v0, vm in zip(q, lo, hi, qd, self._last_qd.tolist(), vmax, strict=True):
+            if not (x0 <= x <= x1 and abs(v) <= vm and abs(v - v0) / servo_time_s <= amax):
+                return None
+        return qd
 
 
 class MotionSafety:

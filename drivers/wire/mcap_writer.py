@@ -7,11 +7,15 @@ such as ``/planned/joint_positions`` with :meth:`McapRecorder.record`.
 
 Durability: messages are buffered in an MCAP chunk that is written to the file at least every
 ``flush_interval_s`` (default 0.5 s) by a background timer, and also by the next write once
-due. A process killed with SIGKILL therefore loses at most the messages of the last
-``flush_interval_s``; everything flushed stays readable with :func:`read_messages`. The summary
-and footer are written only by :meth:`McapRecorder.close`, so an unfinished file (crash, or
-still being written) is recognisable: readers report ``complete=False``. Flushing hands data to
-the operating system; pass ``fsync=True`` to survive power loss as well.
+due. Setpoints and states (:meth:`McapRecorder.record_command`,
+:meth:`McapRecorder.record_state`) are validated when they are made and encoded in batches of
+:data:`DEFERRED_BATCH_RECORDS` (every flush encodes what is waiting first), in the order they
+were made: the file is the one encoding each at once would give; a write failure may then
+surface on a later record. A process killed with SIGKILL therefore loses at most the messages
+of the last ``flush_interval_s``; everything flushed stays readable with :func:`read_messages`.
+The summary and footer are written only by :meth:`McapRecorder.close`, so an unfinished file
+(crash, or still being written) is recognisable: readers report ``complete=False``. Flushing
+hands data to the operating system; pass ``fsync=True`` to survive power loss as well.
 
 Write failures (a full disk, an I/O error) stop the recording instead of corrupting it: the
 file is cut back to the end of the last complete flush and closed, so everything flushed before
@@ -114,6 +118,29 @@ def _finite_floats(name: str, values: Sequence[float]) -> tuple[float, ...]:
     return out
 
 
+_JSON_STRINGS: dict[str, str] = {}
+"""``json.dumps`` of the command names and sources seen so far (a few dozen)."""
+MAX_CACHED_JSON_STRINGS = 1024
+"""Most strings kept in :data:`_JSON_STRINGS` (beyond it, strings are encoded each time)."""
+
+
+def _json_string(text: str) -> str:
+    """``json.dumps(text)``, cached (a recorder writes the same few names at 500 Hz)."""
+    encoded = _JSON_STRINGS.get(text)
+    if encoded is None:
+        encoded = json.dumps(text)
+        if len(_JSON_STRINGS) < MAX_CACHED_JSON_STRINGS:
+            _JSON_STRINGS[text] = encoded
+    return encoded
+
+
+DEFERRED_BATCH_RECORDS = 32
+"""Setpoints and states held unencoded before they are encoded in one go (16 ticks of a
+500 Hz stream): encoding a batch runs with warm caches, where one state every 2 ms, between
+other work, costs about three times as much CPU. The batch is also encoded by every flush
+(the background timer's included), by any other record, and by :meth:`McapRecorder.close`;
+the file's bytes are those of encoding each record when it is made."""
+
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")
 """An MCAP Message record up to its data: opcode, record length, channel id, sequence, log
 time, publish time (the layout of ``mcap.records.Message.write``)."""
@@ -185,6 +212,37 @@ class _MessageAppender:
         ))  # fmt: skip
         buffer.write(data)
         self._finalize()
+
+    def add_at(self, log_time_ns: int, messages: Sequence[tuple[int, int, bytes]]) -> None:
+        """Messages ``(channel_id, sequence, data)`` that share the log and publish time
+        ``log_time_ns`` (ns), in order: the bytes, indexes and statistics of one :meth:`add`
+        each (a chunk that fills up is still finalized after the message that filled it),
+        with the time bookkeeping done once."""
+        stats, chunk = self._stats, self._chunk
+        if stats.message_count == 0 or log_time_ns < stats.message_start_time:
+            stats.message_start_time = log_time_ns
+        if log_time_ns > stats.message_end_time:
+            stats.message_end_time = log_time_ns
+        counts, indices = stats.channel_message_counts, chunk.message_indices
+        finalize = self._finalize
+        stats.message_count += len(messages)
+        for channel_id, sequence, data in messages:
+            counts[channel_id] += 1
+            if chunk.num_messages == 0 or log_time_ns < chunk.message_start_time:
+                chunk.message_start_time = log_time_ns
+            if log_time_ns > chunk.message_end_time:
+                chunk.message_end_time = log_time_ns
+            index = indices.get(channel_id)
+            if index is None:
+                index = indices[channel_id] = MessageIndex(channel_id, [])
+            buffer = chunk.record_writer._buffer
+            index.records.append((log_time_ns, buffer.tell()))
+            chunk.num_messages += 1
+            buffer.write(_MESSAGE_HEADER.pack(
+                Opcode.MESSAGE, _MESSAGE_FIXED_BYTES + len(data), channel_id, sequence,
+                log_time_ns, log_time_ns,
+            ) + data)  # fmt: skip
+            finalize()
 
 
 class _RecordingFile:
@@ -279,8 +337,12 @@ class McapRecorder:
         self._channels: dict[str, tuple[int, str]] = {}
         self._sequences: dict[int, int] = {}
         self._pending = 0
+        self._deferred: list[tuple[Any, ...]] = []
+        """Accepted setpoints and states not yet encoded, in order (see
+        :data:`DEFERRED_BATCH_RECORDS`)."""
         self._message_count = 0
         self._last_q_text: tuple[tuple[float, ...], str] = ((), "")
+        self._last_pose_text: tuple[tuple[float, ...], str, str] = ((), "", "")
         self._last_flush_ns = time.monotonic_ns()
         self._on_failure = on_failure
         self._failure: RecordingWriteError | None = None
@@ -366,31 +428,32 @@ class McapRecorder:
         q = tuple(map(float, q_rad))
         if len(q) != 6:
             raise ValueError(f"q_rad must hold 6 values, got {len(q)}")
-        if all(map(math.isfinite, q)):
-            joints = _SIX_CSV % q
-        else:
-            joints = ",".join(json.dumps(encode_joint_value(v)) for v in q)
-        sec, nsec = divmod(log_time_ns, 1_000_000_000)
-        names = json.dumps(command), json.dumps(source)
-        head = _COMMAND_JSON % (sec, nsec, names[0], joints, arrival_ns, names[1])
+        fields = ""
         if extra:
             clash = COMMAND_FIELDS.intersection(extra)
             if clash:
                 raise ValueError(f"extra must not redefine {sorted(clash)}")
             try:
-                fields = json.dumps(dict(extra), allow_nan=False, separators=_SEPARATORS)
+                text = json.dumps(dict(extra), allow_nan=False, separators=_SEPARATORS)
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"extra is not JSON-serializable: {exc}") from exc
-            head += "," + fields[1:-1] if len(fields) > 2 else ""
-        data = f'{head},"monotonic_ns":{arrival_ns}}}'.encode()
-        with self._lock:
-            self._enter()
-            try:
-                self._add_locked(
-                    COMMANDS_TOPIC, "urtraj.CommandedJointPositions", log_time_ns, data
-                )
-            finally:
-                self._leave()
+            fields = "," + text[1:-1] if len(text) > 2 else ""
+        self._defer(("c", log_time_ns, command, q, arrival_ns, source, fields), 1)
+
+    def _encode_command_locked(
+        self, log_time_ns: int, command: str, q: tuple[float, ...], arrival_ns: int, source: str,
+        fields: str,
+    ) -> None:  # fmt: skip
+        """Encode and add a setpoint :meth:`record_command` accepted."""
+        if all(map(math.isfinite, q)):
+            joints = _SIX_CSV % q
+        else:
+            joints = ",".join(json.dumps(encode_joint_value(v)) for v in q)
+        sec, nsec = divmod(log_time_ns, 1_000_000_000)
+        head = _COMMAND_JSON % (sec, nsec, _json_string(command), joints, arrival_ns,
+                                _json_string(source))  # fmt: skip
+        data = f'{head}{fields},"monotonic_ns":{arrival_ns}}}'.encode()
+        self._add_locked(COMMANDS_TOPIC, "urtraj.CommandedJointPositions", log_time_ns, data)
 
     def record_state(
         self,
@@ -412,6 +475,13 @@ class McapRecorder:
         q_target = _finite_floats("target_q", target_q)
         qd_target = _finite_floats("target_qd", target_qd)
         log_time_ns = self.wall_ns(monotonic_ns)
+        self._defer(("s", log_time_ns, monotonic_ns, q_actual, q_target, qd_target, pose), 3)
+
+    def _encode_state_locked(
+        self, log_time_ns: int, monotonic_ns: int, q_actual: tuple[float, ...],
+        q_target: tuple[float, ...], qd_target: tuple[float, ...], pose: tuple[float, ...],
+    ) -> None:  # fmt: skip
+        """Encode and add the three messages of a state :meth:`record_state` accepted."""
         sec, nsec = divmod(log_time_ns, 1_000_000_000)
         # the mock's actual_q is the previous tick's target_q: reuse its text (no zero, whose
         # sign == cannot see, so the reused text is always the repr of these very floats)
@@ -425,19 +495,41 @@ class McapRecorder:
         self._last_q_text = (q_target, target_text)
         joints = _JOINT_STATE_JSON % (sec, nsec, actual_text, target_text, *qd_target,
                                             monotonic_ns)  # fmt: skip
-        position = _XYZ % pose[:3]
-        orientation = _XYZW % rotvec_to_quaternion_xyzw(pose[3:])
+        last_pose, position, orientation = self._last_pose_text
+        if pose != last_pose or 0.0 in pose:  # a robot at rest reuses its pose's text
+            position = _XYZ % pose[:3]
+            orientation = _XYZW % rotvec_to_quaternion_xyzw(pose[3:])
+            self._last_pose_text = (pose, position, orientation)
         frame = (sec, nsec, position, orientation, monotonic_ns)
         tcp, tf = _TCP_POSE_JSON % frame, _TF_JSON % frame
-        with self._lock:  # the three messages of one state stay adjacent in the file
+        self._add_state_locked(log_time_ns, (  # the three messages stay adjacent in the file
+            (JOINT_STATES_TOPIC, "urtraj.JointState", joints.encode()),
+            (TCP_POSE_TOPIC, "foxglove.PoseInFrame", tcp.encode()),
+            (TF_TOPIC, "foxglove.FrameTransforms", tf.encode()),
+        ))  # fmt: skip
+
+    def _defer(self, item: tuple[Any, ...], messages: int) -> None:
+        """Accept a validated setpoint or state (``messages`` MCAP messages) for encoding in
+        the next batch (:data:`DEFERRED_BATCH_RECORDS`); encode and flush when due."""
+        with self._lock:
             self._enter()
             try:
-                self._add_locked(JOINT_STATES_TOPIC, "urtraj.JointState", log_time_ns,
-                                 joints.encode())  # fmt: skip
-                self._add_locked(TCP_POSE_TOPIC, "foxglove.PoseInFrame", log_time_ns, tcp.encode())
-                self._add_locked(TF_TOPIC, "foxglove.FrameTransforms", log_time_ns, tf.encode())
+                deferred = self._deferred
+                deferred.append(item)
+                self._message_count += messages
+                if time.monotonic_ns() - self._last_flush_ns >= self._flush_interval_ns:
+                    self._flush_locked()
+                elif len(deferred) >= DEFERRED_BATCH_RECORDS:
+                    self._encode_deferred_locked()
             finally:
                 self._leave()
+
+    def _encode_deferred_locked(self) -> None:
+        """Encode and add the deferred setpoints and states, in the order they were made."""
+        items, self._deferred = self._deferred, []
+        command, state = self._encode_command_locked, self._encode_state_locked
+        for kind, *args in items:
+            (command if kind == "c" else state)(*args)
 
     def record_event(
         self, monotonic_ns: int, kind: str, text: str, *, level: EventLevel = EventLevel.INFO
@@ -486,7 +578,10 @@ class McapRecorder:
         with self._lock:
             self._enter()
             try:
+                if self._deferred:
+                    self._encode_deferred_locked()
                 self._add_locked(topic, schema_name, log_time_ns, data, schema)
+                self._message_count += 1
             finally:
                 self._leave()
 
@@ -497,6 +592,8 @@ class McapRecorder:
             self._enter()
             try:
                 try:
+                    if self._deferred:
+                        self._encode_deferred_locked()
                     self._writer.add_metadata(name, items)
                 except OSError as exc:
                     raise self._fail_locked(exc) from exc
@@ -572,7 +669,30 @@ class McapRecorder:
         except OSError as exc:  # a full chunk was written out, and that failed
             raise self._fail_locked(exc) from exc
         self._pending += 1
-        self._message_count += 1
+        if time.monotonic_ns() - self._last_flush_ns >= self._flush_interval_ns:
+            self._flush_locked()
+
+    def _add_state_locked(
+        self, log_time_ns: int, messages: Sequence[tuple[str, str, bytes]]
+    ) -> None:
+        """Add encoded messages ``(topic, schema_name, data)`` that share the wall-clock
+        ``log_time_ns`` (ns), as consecutive :meth:`_add_locked` calls would; flush when due."""
+        if self._appender is None:
+            for topic, schema_name, data in messages:
+                self._add_locked(topic, schema_name, log_time_ns, data)
+            return
+        sequences = self._sequences
+        batch = []
+        for topic, schema_name, data in messages:
+            channel_id = self._channel_locked(topic, schema_name, None)
+            sequence = sequences.get(channel_id, 0)
+            sequences[channel_id] = sequence + 1
+            batch.append((channel_id, sequence, data))
+        try:
+            self._appender.add_at(log_time_ns, batch)
+        except OSError as exc:  # a full chunk was written out, and that failed
+            raise self._fail_locked(exc) from exc
+        self._pending += len(batch)
         if time.monotonic_ns() - self._last_flush_ns >= self._flush_interval_ns:
             self._flush_locked()
 
@@ -603,6 +723,8 @@ class McapRecorder:
         return channel_id
 
     def _flush_locked(self) -> None:
+        if self._deferred:
+            self._encode_deferred_locked()
         try:
             self._writer.flush()
             if self._fsync:
@@ -637,6 +759,8 @@ class McapRecorder:
         self._closing = True
         self._close_requested = False
         try:
+            if self._deferred:
+                self._encode_deferred_locked()
             self._writer.finish()
             if self._fsync:
                 os.fsync(self._stream.fileno())
@@ -658,7 +782,7 @@ class McapRecorder:
             with self._lock:
                 if self._closed or self._closing or self._busy:
                     continue
-                if self._pending:
+                if self._pending or self._deferred:
                     self._busy += 1
                     try:
                         self._flush_locked()
