@@ -26,18 +26,7 @@ HEAVY = ("matplotlib", "mcap", "pymodbus", "rtde_control", "rtde_receive", "rtde
 
 def _imported(args: list[str], cwd: Path) -> set[str]:
     """Top-level names of every module ``python -m urtraj.cli ARGS`` imports."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run(
-        [sys.executable, "-X", "importtime", "-m", "urtraj.cli", *args],
-        cwd=cwd, env=env, capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    names = set()
-    for line in proc.stderr.splitlines():
-        if line.startswith("import time:") and line.count("|") == 2:
-            name = line.rsplit("|", 1)[1].strip()
-            if name != "package":  # the header line
-                names.add(name.split(".")[0])
+    names = {name.split(".")[0] for name in _imported_modules(args, cwd)}
     assert "urtraj" in names  # the parse saw the imports
     return names
 
@@ -126,11 +115,12 @@ def _imported_modules(args: list[str], cwd: Path) -> set[str]:
         cwd=cwd, env=env, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
-    return {
+    names = {
         line.rsplit("|", 1)[1].strip()
         for line in proc.stderr.splitlines()
         if line.startswith("import time:") and line.count("|") == 2
     }
+    return names - {"package"}  # the header line
 
 
 @pytest.mark.parametrize("optimizer", ["exact", "ga"])
