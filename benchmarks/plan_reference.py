@@ -9,7 +9,8 @@ key poses, so a reader needs nothing but the file.
 
 ``tests/test_plan_reference.py`` checks a fast subset of it against the current planner.
 
-Run: ``python benchmarks/plan_reference.py [--out benchmarks/plan_reference.json]``.
+Run from the repository root:
+``PYTHONPATH=. python benchmarks/plan_reference.py [--out benchmarks/plan_reference.json]``.
 """
 
 from __future__ import annotations

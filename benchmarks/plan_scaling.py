@@ -17,7 +17,8 @@ the same Python, for a before/after table. The acceptance figures of issue 13 ar
 the end (time(48)/time(6), 200 poses, paper exact, paper GA, paper-smooth smooth); nothing is
 asserted, ``--check`` makes the exit status 1 when one of them is missed.
 
-Run: ``python benchmarks/plan_scaling.py [--sizes 6 12 24 48 96 200] [--repeat 3]``.
+Run from the repository root:
+``PYTHONPATH=. python benchmarks/plan_scaling.py [--sizes 6 12 24 48 96 200] [--repeat 3]``.
 """
 
 from __future__ import annotations
