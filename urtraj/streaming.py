@@ -47,7 +47,13 @@ def stream_file(trajectory: str, host: str, *, way: str, controller: str | None,
     from planner.errors import InfeasibleTrajectoryError
     from urscript.errors import ProgramTooLargeError
 
-    from .trajectory_files import FORCE_WARNING, cell_of, check_calibration_matches, load_trajectory
+    from .trajectory_files import (
+        FORCE_WARNING,
+        cell_of,
+        check_calibration_matches,
+        identity_unreadable,
+        load_trajectory,
+    )
 
     loaded = load_trajectory(trajectory, controller)
     if force:
@@ -77,9 +83,6 @@ def stream_file(trajectory: str, host: str, *, way: str, controller: str | None,
     except (PreflightError, InfeasibleTrajectoryError) as exc:
         raise UserError(str(exc), EXIT_REFUSED) from None
     except PrimaryClientError as exc:
-        raise UserError(
-            f"cannot read the robot's model and calibration from {host}:{exc.port} (primary "
-            f"interface): {exc}; --force skips this check", EXIT_CONTROLLER,
-        ) from None  # fmt: skip
+        raise identity_unreadable(host, exc) from None
     except (DriverError, WireError) as exc:
         raise UserError(str(exc) + suffix, EXIT_CONTROLLER) from None

@@ -23,6 +23,7 @@ from .sidecar import Sidecar, read_sidecar
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from drivers.stream.cell import CellSetup
+    from drivers.stream.primary_client import PrimaryClientError
 
 
 @dataclass(frozen=True)
@@ -161,10 +162,15 @@ def check_robot_matches(loaded: LoadedTrajectory, host: str, port: int | None = 
     except ArmMismatch as exc:
         raise UserError(str(exc), EXIT_REFUSED) from None
     except PrimaryClientError as exc:
-        raise UserError(
-            f"cannot read the robot's model and calibration from {host}:{exc.port} (primary "
-            f"interface): {exc}; --force skips this check", EXIT_CONTROLLER,
-        ) from None  # fmt: skip
+        raise identity_unreadable(host, exc) from None
+
+
+def identity_unreadable(host: str, exc: PrimaryClientError) -> UserError:
+    """The exit-4 error of a controller whose model and calibration could not be read."""
+    return UserError(
+        f"cannot read the robot's model and calibration from {host}:{exc.port} (primary "
+        f"interface): {exc}; --force skips this check", EXIT_CONTROLLER,
+    )  # fmt: skip
 
 
 def cell_of(loaded: LoadedTrajectory) -> CellSetup:
