@@ -15,6 +15,7 @@ import itertools
 import os
 import socket
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -76,3 +77,24 @@ def dashboard_command(host: str, command: str) -> str:
         f.write(command + "\n")
         f.flush()
         return f.readline().strip()
+
+
+def play_to_end(mock: MockProcess, program: str, timeout_s: float = 8 * TIMEOUT_UNIT_S) -> None:
+    """Send ``program`` to the mock's secondary port (30002) and wait until it has started and
+    finished, as the dashboard's ``running`` reports; fails after ``timeout_s`` s.
+
+    The upload half-closes and drains: the port talks back, and closing over unread bytes
+    would reset the connection before the mock has read the whole program.
+    """
+    from drivers.stream.program_upload import send_script
+
+    send_script(mock.host, program, port=30002)
+    deadline = time.monotonic() + timeout_s
+    started = False
+    while time.monotonic() < deadline:
+        running = "true" in dashboard_command(mock.host, "running")
+        started = started or running
+        if started and not running:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"program did not finish: {mock.stderr_text()[-2000:]}")

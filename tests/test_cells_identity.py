@@ -4,10 +4,6 @@ and DH table come from its primary interface; ``--force`` skips the check and sa
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +12,8 @@ import pytest
 from drivers.stream.primary_client import read_identity
 from planner.calibration import ArmCalibration, format_calibration_toml
 
-from .mockproc import REPO_ROOT, TIMEOUT_UNIT_S, running_mock
+from .cell_helpers import two_pose_cell, urtraj_in
+from .mockproc import TIMEOUT_UNIT_S, running_mock
 
 pytest.importorskip("rtde_control")
 
@@ -26,27 +23,14 @@ CALIBRATION = ArmCalibration(
 )
 
 
-def _two_pose_cell() -> str:
-    text = (resources.files("planner") / "scenarios" / "paper-tool.toml").read_text()
-    blocks = text.split("[[path.key_pose]]")
-    return "[[path.key_pose]]".join(blocks[:3]) + blocks[-1][blocks[-1].index("[limits.joint]") :]
-
-
-def _urtraj(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "urtraj.cli", *args], cwd=cwd, capture_output=True, text=True,
-        timeout=20 * TIMEOUT_UNIT_S, env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
-    )  # fmt: skip
-
-
 @pytest.fixture(scope="module")
 def cell(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A nominal and a calibrated plan of the same UR5 cell, and the calibration file."""
     folder = tmp_path_factory.mktemp("identity")
-    (folder / "cell.toml").write_text(_two_pose_cell())
+    (folder / "cell.toml").write_text(two_pose_cell())
     (folder / "cal.toml").write_text(format_calibration_toml(CALIBRATION))
     for out, extra in (("nominal.csv", ()), ("calibrated.csv", ("--calibration", "cal.toml"))):
-        done = _urtraj("plan", "cell.toml", "--out", out, "--quiet", *extra, cwd=folder)
+        done = urtraj_in("plan", "cell.toml", "--out", out, "--quiet", *extra, cwd=folder)
         assert done.returncode == 0, done.stderr
     return folder
 
@@ -60,12 +44,12 @@ def test_the_mock_reports_its_model_and_table() -> None:
 
 def test_stream_refuses_a_plan_for_another_model(cell: Path) -> None:
     with running_mock("--model", "ur10") as mock:
-        refused = _urtraj("stream", "nominal.csv", "--host", mock.host, "--quiet", cwd=cell)
+        refused = urtraj_in("stream", "nominal.csv", "--host", mock.host, "--quiet", cwd=cell)
         assert refused.returncode == 3
         assert refused.stderr.count("\n") == 1 and "Traceback" not in refused.stderr
         assert "nominal.csv was planned for a ur5, the robot at" in refused.stderr
         assert "reports a ur10" in refused.stderr and "--force" in refused.stderr
-        forced = _urtraj("stream", "nominal.csv", "--host", mock.host, "--quiet", "--force",
+        forced = urtraj_in("stream", "nominal.csv", "--host", mock.host, "--quiet", "--force",
                          cwd=cell)  # fmt: skip
     assert forced.returncode == 0, forced.stderr
     assert "warning: --force: the robot's model and calibration were not compared" in forced.stderr
@@ -73,7 +57,7 @@ def test_stream_refuses_a_plan_for_another_model(cell: Path) -> None:
 
 def test_stream_refuses_a_plan_for_another_calibration(cell: Path) -> None:
     with running_mock("--calibration", str(cell / "cal.toml")) as mock:
-        refused = _urtraj("stream", "nominal.csv", "--host", mock.host, "--quiet", cwd=cell)
+        refused = urtraj_in("stream", "nominal.csv", "--host", mock.host, "--quiet", cwd=cell)
         assert refused.returncode == 3 and refused.stderr.count("\n") == 1, refused.stderr
         nominal = ArmCalibration("ur5").checksum
         assert (
@@ -81,10 +65,10 @@ def test_stream_refuses_a_plan_for_another_calibration(cell: Path) -> None:
             f"{mock.host} reports calibration {CALIBRATION.checksum}"
         ) in refused.stderr
         # planned for that very table: it streams
-        done = _urtraj("stream", "calibrated.csv", "--host", mock.host, "--quiet", cwd=cell)
+        done = urtraj_in("stream", "calibrated.csv", "--host", mock.host, "--quiet", cwd=cell)
     assert done.returncode == 0, done.stderr
     with running_mock() as mock:  # the nominal arm refuses the calibrated plan
-        refused = _urtraj("stream", "calibrated.csv", "--host", mock.host, "--quiet", cwd=cell)
+        refused = urtraj_in("stream", "calibrated.csv", "--host", mock.host, "--quiet", cwd=cell)
     assert refused.returncode == 3
     assert f"planned for calibration {CALIBRATION.checksum}" in refused.stderr
 
@@ -92,11 +76,11 @@ def test_stream_refuses_a_plan_for_another_calibration(cell: Path) -> None:
 def test_export_with_host_refuses_another_arm_and_writes_nothing(cell: Path) -> None:
     args = ["export", "urscript", "nominal.csv", "--controller", "cb3", "--out", "p.script"]
     with running_mock("--model", "ur3") as mock:
-        refused = _urtraj(*args, "--host", mock.host, cwd=cell)
+        refused = urtraj_in(*args, "--host", mock.host, cwd=cell)
         assert refused.returncode == 3 and refused.stderr.count("\n") == 1
         assert "reports a ur3" in refused.stderr and not (cell / "p.script").exists()
     with running_mock() as mock:
-        done = _urtraj(*args, "--host", mock.host, cwd=cell)
+        done = urtraj_in(*args, "--host", mock.host, cwd=cell)
     assert done.returncode == 0, done.stderr
     assert (cell / "p.script").exists()
 
@@ -104,6 +88,6 @@ def test_export_with_host_refuses_another_arm_and_writes_nothing(cell: Path) -> 
 def test_an_unreachable_robot_is_a_controller_error(cell: Path) -> None:
     from tests.mockproc import fresh_host
 
-    done = _urtraj("stream", "nominal.csv", "--host", fresh_host(), "--quiet", cwd=cell)
+    done = urtraj_in("stream", "nominal.csv", "--host", fresh_host(), "--quiet", cwd=cell)
     assert done.returncode == 4 and done.stderr.count("\n") == 1, done.stderr
     assert "cannot read the robot's model and calibration" in done.stderr

@@ -5,43 +5,25 @@ way (issue 9): through ur_rtde (``setTcp`` / ``setPayload``) for ``servoj``, in 
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from importlib import resources
 from pathlib import Path
 
 import pytest
 
 from drivers.wire.mcap_reader import read_messages
 
-from .mockproc import REPO_ROOT, TIMEOUT_UNIT_S, running_mock
+from .cell_helpers import two_pose_cell, urtraj_in
+from .mockproc import running_mock
 
 pytest.importorskip("rtde_control")
 
 TCP_M_RAD = [0.0, 0.0, 0.15, 0.0, 0.0, 0.0]
 
 
-def _two_pose_cell() -> str:
-    """``paper-tool`` cut to its first two key poses (a short run, same cell)."""
-    text = (resources.files("planner") / "scenarios" / "paper-tool.toml").read_text()
-    blocks = text.split("[[path.key_pose]]")
-    tail = blocks[-1][blocks[-1].index("[limits.joint]") :]
-    return "[[path.key_pose]]".join(blocks[:3]) + tail
-
-
-def _urtraj(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "urtraj.cli", *args], cwd=cwd, capture_output=True, text=True,
-        timeout=20 * TIMEOUT_UNIT_S, env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
-    )  # fmt: skip
-
-
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("cell")
-    (folder / "cell.toml").write_text(_two_pose_cell())
-    done = _urtraj("plan", "cell.toml", "--out", "cell.csv", "--quiet", cwd=folder)
+    (folder / "cell.toml").write_text(two_pose_cell())
+    done = urtraj_in("plan", "cell.toml", "--out", "cell.csv", "--quiet", cwd=folder)
     assert done.returncode == 0, done.stderr
     meta = json.loads((folder / "cell.meta.json").read_text())
     assert meta["tcp_m_rad"] == TCP_M_RAD and meta["payload_kg"] == 2.0
@@ -52,7 +34,7 @@ def planned(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_stream_sets_tcp_and_payload_before_moving(planned: Path, way: str) -> None:
     record = planned / f"mock-{way}.mcap"
     with running_mock("--controller", "cb3", "--record", str(record)) as mock:
-        done = _urtraj("stream", "cell.csv", "--host", mock.host, "--via", way, "--quiet",
+        done = urtraj_in("stream", "cell.csv", "--host", mock.host, "--via", way, "--quiet",
                        cwd=planned)  # fmt: skip
         assert done.returncode == 0, done.stderr
     recording = read_messages(record)

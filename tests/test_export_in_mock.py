@@ -3,17 +3,15 @@ port 30002, makes the mock command exactly the planned joint samples, one servoj
 
 from __future__ import annotations
 
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from drivers.stream.program_upload import send_script
 from drivers.wire.mcap_writer import read_commands
 from planner.trajectory import Trajectory
-from tests.mockproc import TIMEOUT_UNIT_S, dashboard_command, running_mock
+from tests.mockproc import play_to_end, running_mock
 from urtraj.cli import main
 
 CASES = [("paper", "cb3", "125", "compact"), ("paper", "cb3", "125", "literal"),
@@ -36,19 +34,7 @@ def _scenario(name: str, root: Path) -> str:
 
 def _run_in_mock(program: Path, controller: str, record: Path) -> None:
     with running_mock("--controller", controller, "--record", str(record)) as mock:
-        # the upload half-closes and drains: the port talks back, and closing over unread
-        # bytes would reset the connection before the mock has read the whole program
-        send_script(mock.host, program.read_text(), port=30002)
-        deadline = time.monotonic() + 8 * TIMEOUT_UNIT_S
-        started = False
-        while time.monotonic() < deadline:
-            running = "true" in dashboard_command(mock.host, "running")
-            started = started or running
-            if started and not running:
-                break
-            time.sleep(0.1)
-        else:
-            raise AssertionError(f"program did not finish: {mock.stderr_text()[-2000:]}")
+        play_to_end(mock, program.read_text())
 
 
 @pytest.fixture(scope="module")

@@ -5,21 +5,19 @@ that brings the arm into an obstacle."""
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from drivers.stream.preflight import check_run
-from drivers.stream.program_upload import send_script
 from drivers.wire.mcap_reader import read_commands, read_messages
 from drivers.wire.mcap_records import EVENTS_TOPIC
 from planner.collision import ClearanceViolated
 from planner.plan import candidate_branches
 from planner.scenario import load_scenario
 from planner.trajectory import Trajectory
-from tests.mockproc import TIMEOUT_UNIT_S, dashboard_command, running_mock
+from tests.mockproc import play_to_end, running_mock
 from urtraj.cli import main
 from urtraj.sidecar import read_sidecar, sidecar_path
 from urtraj.trajectory_files import load_trajectory
@@ -128,17 +126,7 @@ def test_sidecar_world_for_another_arm_is_refused(
 
 def _replay(program: Path, record: Path) -> None:
     with running_mock("--world", str(CELL), "--record", str(record)) as mock:
-        send_script(mock.host, program.read_text(), port=30002)
-        deadline = time.monotonic() + 8 * TIMEOUT_UNIT_S
-        started = False
-        while time.monotonic() < deadline:
-            running = "true" in dashboard_command(mock.host, "running")
-            started = started or running
-            if started and not running:
-                break
-            time.sleep(0.1)
-        else:
-            raise AssertionError(f"program did not finish: {mock.stderr_text()[-2000:]}")
+        play_to_end(mock, program.read_text())
 
 
 def _stops(record: Path) -> list[str]:
