@@ -24,18 +24,10 @@ from planner.path import problem_for_scenario
 from planner.robot import UR5, RobotModel
 from planner.scenario import Scenario, parse_scenario
 from planner.so3 import rotvec_continuous
+from tests.helpers import scenario_toml
 
 FloatArray = NDArray[np.float64]
 
-PAPER_LIMITS_TOML = """
-[limits.joint]
-velocity_deg_s = [100, 100, 100, 100, 100, 100]
-acceleration_deg_s2 = [40, 50, 75, 75, 90, 80]
-[limits.cartesian]
-position_mm = [1000, 1000, 750]
-velocity = [500, 500, 300, 0.5, 0.5, 0.5]
-acceleration = [800, 800, 500, 0.8, 0.8, 0.8]
-"""
 #: Largest joint step of the walk per interval, rad.
 STEP_RAD = 0.5
 #: Samples of each straight joint segment checked for singularities and reach.
@@ -117,12 +109,7 @@ def random_walk_poses(n: int, seed: int, robot: RobotModel = UR5) -> tuple[Float
 
 def scenario_text(poses_mm_rotvec: FloatArray, branch: int, name: str) -> str:
     """Scenario TOML: a UR5 with the paper's limits through the poses, IK branch fixed."""
-    rows = "\n".join(
-        "[[path.key_pose]]\npose = [" + ", ".join(repr(float(v)) for v in p) + "]"
-        for p in poses_mm_rotvec
-    )
-    head = f'name = "{name}"\n[robot]\nmodel = "ur5"\nik_branch = {branch}\n'
-    return head + f'[path]\nrotation = "rotvec"\n{rows}\n{PAPER_LIMITS_TOML}'
+    return scenario_toml(poses_mm_rotvec, name, extra=f"ik_branch = {branch}")
 
 
 def random_scenario(n: int, seed: int) -> tuple[Scenario, str]:
