@@ -512,8 +512,10 @@ class Controller:
         return np.asarray(ik_nearest(self.robot, flange_pose_rotvec, q_ref), dtype=float)
 
     def ik_track(self, pose_rotvec: FloatArray, q_ref: FloatArray) -> FloatArray:
-        """:meth:`ik` for a pose one control tick away from ``q_ref``'s (speedl): Newton steps
-        from ``q_ref`` (:func:`mocks.fast_kinematics.track_ik`), else :meth:`ik`."""
+        """:meth:`ik` for a pose one control tick away from ``q_ref``'s (every tick of speedl,
+        movel, movep, movec): Newton steps from ``q_ref``
+        (:func:`mocks.fast_kinematics.track_ik`, ~0.1-0.4 ms), else :meth:`ik` (all eight
+        closed-form branches, ~2 ms: more than a 500 Hz tick)."""
         q = track_ik(self.robot, self._tcp_in_flange, pose_rotvec, q_ref,
                      self.robot.joint_min, self.robot.joint_max)  # fmt: skip
         return self.ik(pose_rotvec, q_ref) if q is None else q

@@ -81,7 +81,8 @@ def track_ik(
     """Joints (6,) putting the TCP (``tcp_in_flange``, (4, 4)) at ``pose_goal`` (6,: m, rad),
     by Newton steps from ``q_ref`` (6,) on the geometric Jacobian, or None.
 
-    For the small pose change of one control tick (speedl) it converges in one or two steps to
+    For the small pose change of one control tick (speedl, and every tick of movel, movep,
+    movec and a path's movel segments) it converges in one or two steps to
     the solution on ``q_ref``'s branch, the one :func:`planner.ik.ik_nearest` picks, at a
     fraction of its cost (all 8 closed-form branches, about 10 ms). None when it does not reach
     :data:`TRACK_TOLERANCE` in :data:`TRACK_ITERATIONS` steps, leaves the joint range, or meets a

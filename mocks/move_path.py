@@ -151,8 +151,12 @@ class PathMove:
         waypoints: the parsed path (at least one).
         q_start: joints (rad, (6,)) when the path starts.
         speed_fraction: the speed slider (0..1), scales every ``v``.
-        tcp_pose, ik: the controller's kinematics with its active TCP.
+        tcp_pose, ik: the controller's kinematics with its active TCP (``ik``: a ``movej``
+            pose waypoint's joints, nearest the arm's).
         on_segment: called with the waypoint index as each segment starts (async progress).
+        ik_step: the IK a ``movel`` segment calls every tick, for a pose one tick from the
+            arm's (the controller's :meth:`~mocks.controller.Controller.ik_track`); ``ik`` when
+            not given.
 
     Raises ``ValueError`` (from :mod:`mocks.motion`) for a non-positive ``v`` or ``a`` and the
     planner's ``UnreachablePoseError`` for a ``movej`` to an unreachable pose, as the segment
@@ -162,6 +166,7 @@ class PathMove:
     def __init__(
         self, waypoints: Sequence[PathWaypoint], q_start: FloatArray, speed_fraction: float,
         tcp_pose: PoseOf, ik: IkOf, on_segment: Callable[[int], None] | None = None,
+        ik_step: IkOf | None = None,
     ) -> None:  # fmt: skip
         if not waypoints:
             raise ValueError("a path move needs at least one waypoint")
@@ -169,6 +174,7 @@ class PathMove:
         self._fraction = speed_fraction
         self._tcp_pose = tcp_pose
         self._ik = ik
+        self._ik_step = ik if ik_step is None else ik_step
         self._on_segment = on_segment
         self.index = -1
         """Index of the waypoint the arm is heading to (-1 before the first tick)."""
@@ -186,7 +192,9 @@ class PathMove:
             self._segment = JointMove(q_now, q_goal, v, w.acceleration)
         else:
             goal = target if w.is_pose else self._tcp_pose(target)
-            self._segment = LinearMove(self._tcp_pose(q_now), goal, v, w.acceleration, self._ik)
+            self._segment = LinearMove(
+                self._tcp_pose(q_now), goal, v, w.acceleration, self._ik_step
+            )
         if self._on_segment is not None:
             self._on_segment(self.index)
 

@@ -388,14 +388,21 @@ class MockRuntime:
 
     def _tick_loop(self, halt: threading.Event) -> None:
         """The tick thread: wait for each absolute deadline (reading RTDE input meanwhile),
-        then tick under :attr:`lock`."""
+        then tick under :attr:`lock`. A thread behind its deadlines (a tick longer than the
+        period) does not wait, but still reads the input that has arrived before each tick:
+        a late controller still takes every package (and watchdog kick) the clients sent."""
         period_ns = round(self.controller.dt_s * 1e9)
         deadline = time.monotonic_ns() + period_ns
+        waited = False
         while not halt.is_set():
             now = time.monotonic_ns()
             if now < deadline:
                 self._wait_and_read((deadline - now) / 1e9)
+                waited = True
                 continue
+            if not waited:  # behind schedule: still take the input that has arrived, so a
+                self._wait_and_read(0.0)  # late tick never starves the clients (watchdog)
+            waited = False
             with self.lock:
                 if now - deadline > MAX_CATCH_UP_TICKS * period_ns:
                     missed = (now - deadline) // period_ns

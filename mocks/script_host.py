@@ -320,7 +320,8 @@ class ScriptProgram:
         c = self.c
         via, goal = np.array(pose_via, dtype=float), np.array(pose_to, dtype=float)
         self._start_move(lambda: CircularMove(tcp_pose_rotvec(c.robot, c.target_q), via, goal,
-                                              v * c.speed_fraction, a, mode, c.ik))  # fmt: skip
+                                              v * c.speed_fraction, a, mode,
+                                              c.ik_track))  # fmt: skip
 
     def _start_move(self, build: Callable[[], Motion]) -> None:
         """Start the move ``build()`` makes from the current target (ValueError if invalid);
@@ -332,7 +333,7 @@ class ScriptProgram:
         """The straight tool move from the target pose (ValueError on bad ``v``/``a``)."""
         c = self.c
         start = tcp_pose_rotvec(c.robot, c.target_q)
-        move = LinearMove(start, np.array(pose, dtype=float), v * c.speed_fraction, a, c.ik)
+        move = LinearMove(start, np.array(pose, dtype=float), v * c.speed_fraction, a, c.ik_track)
         move.retime(t)
         return move
 

@@ -248,7 +248,7 @@ class UrRtdeControlScript:
             elif cmd in (3, 4):
                 goal = self._q() if cmd == 3 else c.tcp_pose_at(self._q())
                 start = c.tcp_pose_at(c.target_q)
-                self._start(LinearMove(start, goal, v * c.speed_fraction, a, c.ik), is_async)
+                self._start(LinearMove(start, goal, v * c.speed_fraction, a, c.ik_track), is_async)
             elif cmd in (15, 16, 33, 34):
                 is_async = is_async and cmd in (33, 34)
                 self._start(Stop(c.target_qd, c.input_double(self.off)), is_async)
@@ -281,7 +281,7 @@ class UrRtdeControlScript:
                             f"at {len(blended)} of {len(self.path)} waypoints are not rounded: "
                             "the arm stops at every waypoint (mocks.move_path)")  # fmt: skip
         motion = PathMove(self.path, c.target_q, c.speed_fraction, c.tcp_pose_at, c.ik,
-                          on_segment=self._path_progress)  # fmt: skip
+                          on_segment=self._path_progress, ik_step=c.ik_track)  # fmt: skip
         self._start(motion, is_async)
 
     def _path_progress(self, index: int) -> None:

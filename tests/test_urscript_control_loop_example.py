@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from drivers.stream.program_upload import send_script
 from drivers.stream.rtde_client import RtdeClient
@@ -33,17 +34,23 @@ SETP = [f"input_double_register_{i}" for i in range(6)]
 WATCHDOG = ["input_int_register_0"]
 
 
-def _pose_error(q: object, pose: list[float]) -> tuple[float, float]:
-    """Position (m) and orientation (rad) error of the cb3 arm's flange at ``q`` from ``pose``."""
-    reached = forward_kinematics(get_generation("cb3").default_robot, np.asarray(q, dtype=float))
+def _pose_error(q: object, pose: list[float], controller: str = "cb3") -> tuple[float, float]:
+    """Position (m) and orientation (rad) error of the ``controller``'s default arm's flange at
+    ``q`` from ``pose``."""
+    robot = get_generation(controller).default_robot
+    reached = forward_kinematics(robot, np.asarray(q, dtype=float))
     wanted = pose_to_matrix(pose)
     position_m = float(np.linalg.norm(reached[:3, 3] - wanted[:3, 3]))
     return position_m, rotation_angle(wanted[:3, :3].T @ reached[:3, :3])
 
 
-def test_example_client_alternates_setpoints_and_the_robot_reaches_each() -> None:
+@pytest.mark.parametrize("controller", ["cb3", "e-series"])
+def test_example_client_alternates_setpoints_and_the_robot_reaches_each(controller: str) -> None:
+    """At 125 Hz and at 500 Hz: a movel's ticks (IK every tick) fit the control period, and
+    the client's watchdog kicks are read every tick (at 500 Hz the closed-form IK of all
+    eight branches per tick overran the period and the watchdog expired)."""
     confirmed: list[tuple[list[float], object]] = []
-    with running_mock("--controller", "cb3") as mock:
+    with running_mock("--controller", controller) as mock:
         with RtdeClient(mock.host) as con:
             con.controller_version()
             con.setup_outputs(STATE, 125.0)
@@ -72,8 +79,9 @@ def test_example_client_alternates_setpoints_and_the_robot_reaches_each() -> Non
                 con.send(watchdog_recipe, watchdog)  # kick the watchdog
             assert dashboard_command(mock.host, "programState").startswith("PLAYING")
     assert [s for s, _ in confirmed] == [SETP2, SETP1, SETP2], mock.stderr_text()[-2000:]
+    assert "tick_overrun" not in mock.stderr_text(), mock.stderr_text()[-2000:]
     for target, q in confirmed:
-        position_m, orientation_rad = _pose_error(q, target)
+        position_m, orientation_rad = _pose_error(q, target, controller)
         assert position_m < 1e-6 and orientation_rad < 1e-6, (target, position_m, orientation_rad)
 
 
