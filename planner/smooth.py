@@ -43,6 +43,7 @@ from .smooth_terms import (
     constraint_kinds,
     join_samples,
     joint_gradient,
+    joint_log_ratio_gradient,
     kind_values,
     prune_rows,
     quantities,
@@ -398,35 +399,45 @@ def _lp_step(
     def compute(samples: NDArray[np.int_], partials: NDArray[np.bool_]) -> Quantities:
         return quantities(
             problem, branch, xs, ctrl0, interval[samples], fraction[samples], q_dense[samples],
-            with_partials=partials if np.any(partials) else False,
+            with_partials=partials if np.any(partials) else False, joint_batch=1,
         )  # fmt: skip
 
     qty = (cache or _SampleCache()).get(sel, joint_samples, compute)
-    w = np.zeros((nf + 1, rk.size))
-    dw = np.zeros((rk.size, n_ctrl, 6))
+    w = np.zeros(rk.size)  # row values at (x0, ctrl0)
+    wx = np.zeros((rk.size, nf))  # and their gradients in x
+    dw = np.zeros((rk.size, n_ctrl, 6))  # and in the control points
     for k, kind in enumerate(kinds):
         mask = rk == k
         if not np.any(mask):
             continue
         s, a = local[mask], ra[mask]
-        w[:, mask] = kind_values(kind, qty)[:, s, a] * rsign[mask]
+        sign = rsign[mask]
+        values = kind_values(kind, qty)[:, s, a] * sign
+        w[mask] = values[0]
+        if kind.joint:  # the chain rule through the pose jet: no IK at the shifted x
+            gx = joint_log_ratio_gradient(qty, kind.order, s, a, RATIO_STEP)
+            wx[mask] = gx * (sign / kind.scale[a])[:, None]
+        else:  # linear in the pose jet: the batch's own forward differences
+            wx[mask] = ((values[1:] - values[0]) / RATIO_STEP).T
         grad = (joint_gradient if kind.joint else cartesian_gradient)(qty, kind.order, s, a)
-        dw[mask] = grad * (rsign[mask] / kind.scale[a])[:, None, None]
+        dw[mask] = grad * (sign / kind.scale[a])[:, None, None]
     mask = rk == len(kinds)
     if np.any(mask) and ref_pts is not None and settings.corridor_m is not None:
         s = local[mask]
         d = qty.pose_jet[0][:, s, :3] - ref_pts[sel][s]
         c2 = (CORRIDOR_SLACK * settings.corridor_m) ** 2
-        w[:, mask] = np.sum(d * d, axis=-1) / c2
+        values = np.sum(d * d, axis=-1) / c2
+        w[mask] = values[0]
+        wx[mask] = ((values[1:] - values[0]) / RATIO_STEP).T
         dw[mask, :, :3] = 2.0 * np.einsum("rd,rc->rcd", d[0], qty.basis[0][0, s]) / c2
-    if not np.all(np.isfinite(w)) or not np.all(np.isfinite(dw)):
+    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(wx)) and np.all(np.isfinite(dw))):
         return None
     # linearised rows, divided by T^k:  w/T^k + grad w . d / T^k - k delta <= 1
     scale = 1.0 / t0**power
-    gx = ((w[1:] - w[0]) / RATIO_STEP).T * scale[:, None]
+    gx = wx * scale[:, None]
     gp = dw.reshape(rk.size, -1) * scale[:, None]
     a_ub = np.hstack([gx, gp, -gp, -power[:, None]])
-    b_ub = 1.0 - w[0] * scale
+    b_ub = 1.0 - w * scale
     if extra_rows is not None:  # rows gx dx + gp dP <= b of another constraint set
         egx, egp, eb = extra_rows.rows(x0, ctrl0)
         a_ub = np.vstack([a_ub, np.hstack([egx, egp, -egp, np.zeros((eb.size, 1))])])

@@ -115,29 +115,36 @@ def quantities(
     fraction: FloatArray,
     q_hint: FloatArray,
     with_partials: bool | NDArray[np.bool_],
+    joint_batch: int | None = None,
 ) -> Quantities:
     """Evaluate the samples for log-ratios x (batch, n-2) and control points (n_ctrl, 6).
 
     ``q_hint`` (S, 6) picks the 2 pi offset of every joint (the dense grid's solution).
     ``with_partials``: compute the joint-map partials (for the first batch entry) at every
     sample (True), none (False) or where the mask (S,) is set (zeros elsewhere).
+    ``joint_batch``: the joint jet and ``m`` of the first ``joint_batch`` batch entries only
+    (the basis rows and the pose jet of all); None: of every entry.
     """
     knots, u = sample_parameters_of(problem, x, interval, fraction)
     basis = [basis_matrix(knots, problem.degree, u, k) for k in range(4)]
     jet = [b @ ctrl for b in basis]
-    tf = problem.flange_transforms(jet[0])
+    if joint_batch is not None:
+        jet_q = [j[:joint_batch] for j in jet]
+    else:
+        jet_q = jet
+    tf = problem.flange_transforms(jet_q[0])
     q = ik_flags(problem.robot, tf, branch.shoulder, branch.wrist, branch.elbow)
     q = q + 2.0 * np.pi * np.round((q_hint - q) / (2.0 * np.pi))
     bad = ~np.all(np.isfinite(q), axis=-1, keepdims=True)
     q_safe = np.where(bad, q_hint, q)
-    q_d, q_dd, q_ddd, m, frames, jinv = joint_jet(problem.robot, problem.rotation, q_safe, *jet)
+    q_d, q_dd, q_ddd, m, frames, jinv = joint_jet(problem.robot, problem.rotation, q_safe, *jet_q)
     partials: dict[int, dict[int, FloatArray]] = {}
     if with_partials is not False:
         mask = np.ones(q.shape[1], dtype=bool) if with_partials is True else with_partials
         sub = _jet_partials(
             problem,
             q_safe[0, mask],
-            [j[0, mask] for j in jet],
+            [j[0, mask] for j in jet_q],
             m[0, mask],
             (q_d[:, mask], q_dd[:, mask], q_ddd[:, mask]),
             frames[0, mask],
@@ -207,6 +214,31 @@ def joint_gradient(
     for j in range(order):
         d = qty.partials[order][j][samples, axes, :]
         grad = grad + np.einsum("rd,rc->rcd", d, qty.basis[j][0, samples])
+    return np.asarray(grad, dtype=np.float64)
+
+
+def joint_log_ratio_gradient(
+    qty: Quantities,
+    order: int,
+    samples: NDArray[np.int_],
+    axes: NDArray[np.int_],
+    step: float,
+) -> FloatArray:
+    """d q^(order)[s, a] / dx for rows (s, a): (rows, n-2), by the chain rule through the pose
+    jet at the first batch entry, ``sum_j (d q^(order) / d jet_j) (d jet_j / dx)``: the joint
+    map's partials (:attr:`Quantities.partials`, ``m`` for the top order) times the pose jet's
+    forward differences over the batch (entry ``1 + i`` at ``x + step e_i``). The IK and the
+    joint rates are needed at the first entry only (see ``joint_batch`` of
+    :func:`quantities`); the samples need their partials when ``order > 0``."""
+
+    def jet_rate(j: int) -> FloatArray:  # (n-2, rows, 6)
+        jet = qty.pose_jet[j][:, samples]
+        return np.asarray((jet[1:] - jet[0]) / step, dtype=np.float64)
+
+    grad = np.einsum("rd,ird->ri", qty.m[0, samples, axes, :], jet_rate(order))
+    for j in range(order):
+        d = qty.partials[order][j][samples, axes, :]
+        grad = grad + np.einsum("rd,ird->ri", d, jet_rate(j))
     return np.asarray(grad, dtype=np.float64)
 
 
@@ -305,6 +337,22 @@ def local_maxima(v: FloatArray, count: int, floor: float) -> NDArray[np.int_]:
     return peaks[np.argsort(-v[peaks])][:count]
 
 
+def _column_maxima(v: FloatArray, count: int, floor: float) -> list[NDArray[np.int_]]:
+    """:func:`local_maxima` of every column of v (S, axes), all columns compared at once."""
+    empty = np.zeros(0, dtype=int)
+    if not np.any(v >= floor):  # no column reaches the floor (most kinds far from binding)
+        return [empty] * v.shape[1]
+    inf = np.full((1, v.shape[1]), -np.inf)
+    left = np.concatenate([inf, v[:-1]])
+    right = np.concatenate([v[1:], inf])
+    mask = (v >= left) & (v >= right) & (v >= floor)
+    out = []
+    for a in range(v.shape[1]):
+        peaks = np.flatnonzero(mask[:, a])
+        out.append(peaks[np.argsort(-v[peaks, a])][:count] if peaks.size else empty)
+    return out
+
+
 def prune_rows(
     rows: dict[tuple[int, int, int], float],
     per_kind: list,  # type: ignore[type-arg]
@@ -335,13 +383,12 @@ def select_rows(
     for k, kind in enumerate(kinds):
         v = per_kind[k]
         floor = 0.5 if kind.power == 0 else (SELECT_FRACTION * t_need) ** kind.power
-        for a in range(kind.axes):
-            col = np.abs(v[:, a])
-            for s in local_maxima(col, count, floor):
+        for a, peaks in enumerate(_column_maxima(np.abs(v), count, floor)):
+            for s in peaks.tolist():
                 sign = float(np.sign(v[s, a]) or 1.0)
                 for n in (s - 1, s, s + 1):
-                    if 0 <= n < col.size:
-                        rows[(k, int(n), a)] = sign
+                    if 0 <= n < v.shape[0]:
+                        rows[(k, n, a)] = sign
     if corridor:
         d = per_kind[len(kinds)]
         for s in local_maxima(d, 2 * count, 0.5):

@@ -1,0 +1,77 @@
+"""The smooth optimizer's step machinery (issue 13): the log-ratio gradients of the joint rows
+by the chain rule against finite differences of the whole evaluation, and the row selection
+against the one-column-at-a-time definition of its local maxima."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.ik import Branch
+from planner.path import PathProblem, key_points_in_pose_space
+from planner.scenario import Scenario, load_scenario
+from planner.smooth_terms import (
+    _column_maxima,
+    fit_control_points,
+    joint_log_ratio_gradient,
+    local_maxima,
+    quantities,
+)
+
+RATIOS = np.array([0.2, 0.15, 0.2, 0.25, 0.2])
+BRANCH = Branch.from_index(4)  # the paper's branch
+
+
+@pytest.fixture(scope="module")
+def paper() -> Scenario:
+    return load_scenario("paper")
+
+
+def _problem(scen: Scenario, degree: int, extra: int, end: str) -> PathProblem:
+    points = key_points_in_pose_space(scen.rotation, scen.key_poses)
+    return PathProblem(scen.robot, scen.rotation, points, end, degree, extra, with_jerk=True)
+
+
+@pytest.mark.parametrize(("degree", "extra", "end"), [(5, 2, "rest-smooth"), (3, 1, "rest")])
+def test_joint_log_ratio_gradients_match_finite_differences_of_the_whole_evaluation(
+    paper: Scenario, degree: int, extra: int, end: str
+) -> None:
+    cubic = _problem(paper, 3, 0, "rest")
+    problem = _problem(paper, degree, extra, end)
+    ctrl = fit_control_points(cubic, problem, RATIOS)
+    rng = np.random.default_rng(11)
+    n_s = 50
+    interval, fraction = rng.integers(0, 5, n_s), rng.random(n_s)
+    x = np.log(RATIOS[1:] / RATIOS[0])
+    hint = quantities(problem, BRANCH, x[None], ctrl, interval, fraction, np.zeros((n_s, 6)), False)
+    q_hint = hint.joint_jet[0][0]
+    step = 1e-6
+    xs = np.vstack([x, x + step * np.eye(x.size)])
+    qty = quantities(problem, BRANCH, xs, ctrl, interval, fraction, q_hint, True, joint_batch=1)
+    assert qty.joint_jet[0].shape[0] == 1 and qty.pose_jet[0].shape[0] == x.size + 1
+    # the reference: IK and joint rates at x +- h e_i (central differences)
+    h = 1e-5
+    shifted = np.vstack([x + h * np.eye(x.size), x - h * np.eye(x.size)])
+    full = quantities(problem, BRANCH, shifted, ctrl, interval, fraction, q_hint, False)
+    samples = np.arange(n_s)
+    for order in range(4):
+        jets = full.joint_jet[order]
+        for axis in range(6):
+            got = joint_log_ratio_gradient(qty, order, samples, np.full(n_s, axis), step)
+            want = ((jets[: x.size, :, axis] - jets[x.size :, :, axis]) / (2 * h)).T
+            scale = np.max(np.abs(want))
+            assert got.shape == (n_s, x.size)
+            assert np.max(np.abs(got - want)) < 1e-5 * scale, (order, axis)
+
+
+def test_column_maxima_are_each_columns_local_maxima() -> None:
+    rng = np.random.default_rng(2)
+    for trial in range(50):
+        v = np.abs(rng.normal(size=(40, 6)))
+        v[rng.integers(0, 40, 5), rng.integers(0, 6, 5)] = 0.7  # ties
+        if trial % 5 == 0:
+            v *= 0.1  # nothing reaches the floor
+        floor = 0.5
+        got = _column_maxima(v, 3, floor)
+        for a in range(6):
+            np.testing.assert_array_equal(got[a], local_maxima(v[:, a], 3, floor))
