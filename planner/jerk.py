@@ -161,9 +161,96 @@ def joint_jet(
     m = np.concatenate(
         [ji[..., :3], ji[..., 3:] @ angular_rate_matrix(rotation, pose[..., 3:])], axis=-1
     )
-    with np.errstate(all="ignore"):
-        q_d = _mv(ji, twist)
-        _, jd = jacobian_and_dot(robot, q, q_d, fr)
-        q_dd = _mv(ji, acc - _mv(jd, q_d))
-        q_ddd = _mv(ji, jerk - flange_jerk_bias(fr, q_d, q_dd))
+    q_d, q_dd, q_ddd = _rates(robot, q, fr, ji, twist, acc, jerk)
     return q_d, q_dd, q_ddd, np.asarray(m, dtype=np.float64), fr, ji
+
+
+def _rates(
+    robot: RobotModel,
+    q: FloatArray,
+    frames: FloatArray,
+    jac_inv: FloatArray,
+    twist: FloatArray,
+    acc: FloatArray,
+    jerk: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``q'``, ``q''`` and ``q'''`` (..., 6) from the flange twist and its two derivatives
+    (..., 6) at ``q``, its frame chain and ``J^-1`` given."""
+    with np.errstate(all="ignore"):
+        q_d = _mv(jac_inv, twist)
+        _, jd = jacobian_and_dot(robot, q, q_d, frames)
+        q_dd = _mv(jac_inv, acc - _mv(jd, q_d))
+        q_ddd = _mv(jac_inv, jerk - flange_jerk_bias(frames, q_d, q_dd))
+    return q_d, q_dd, q_ddd
+
+
+def joint_jet_partials(
+    robot: RobotModel,
+    rotation: str,
+    q: FloatArray,
+    jet: list[FloatArray],
+    m: FloatArray,
+    base: tuple[FloatArray, FloatArray, FloatArray],
+    frames: FloatArray,
+    jac_inv: FloatArray,
+    step: float,
+) -> dict[int, dict[int, FloatArray]]:
+    """``d q^(k) / d jet_j`` (S, 6 joints, 6 pose axes) for 1 <= k <= 3 and j < k: forward
+    differences of step ``step`` in the 18 lower-order pose-jet directions.
+
+    ``q`` (S, 6) is the IK solution at the pose jet ``jet`` (4 arrays (S, 6)), ``m`` its
+    :func:`joint_jet` map (S, 6, 6), ``base`` its joint velocity, acceleration and jerk (S, 6)
+    each, ``frames`` and ``jac_inv`` its frame chain and ``J^-1``. The 6 pose directions move
+    q (to first order ``q + M h e_d``) and need new frames; the 12 rate directions keep q, its
+    frames and ``J^-1``, and a pose'' direction keeps the joint velocity and ``J'`` as well.
+    A position direction leaves the orientation maps as they are: only the 3 orientation
+    directions of each order pass through them again.
+    """
+    n_s = q.shape[0]
+    eye = np.eye(6) * step
+    trans = eye[:3, None, :]  # the position directions, (3, 1, 6)
+    tw = pose_twist_jet(rotation, *jet)  # twist, acc, jerk at the base, (S, 6) each
+
+    def rot_moved(order: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        moved = [np.broadcast_to(j, (3,) + j.shape) for j in jet]
+        moved[order] = jet[order][None] + eye[3:, None, :]
+        return pose_twist_jet(rotation, *moved)
+
+    def stack(same: FloatArray, moved: FloatArray) -> FloatArray:
+        return np.concatenate([np.broadcast_to(same, (3,) + same.shape), moved])
+
+    def six(a: FloatArray) -> FloatArray:
+        return np.broadcast_to(a, (6,) + a.shape)
+
+    # the pose directions: q moves, new frames and J^-1
+    q_pose = q[None] + np.einsum("sij,dj->dsi", m, eye)
+    fr_pose = frame_chain(robot, q_pose)
+    with np.errstate(all="ignore"):
+        ji_pose = np.asarray(np.linalg.inv(jacobian_from_frames(fr_pose)), dtype=np.float64)
+    rot0 = rot_moved(0)
+    outs0 = _rates(
+        robot, q_pose, fr_pose, ji_pose, *(stack(t, r) for t, r in zip(tw, rot0, strict=True))
+    )
+    # the pose' directions at the same q
+    rot1 = rot_moved(1)
+    outs1 = _rates(
+        robot, six(q), six(frames), six(jac_inv), np.concatenate([tw[0][None] + trans, rot1[0]]),
+        stack(tw[1], rot1[1]), stack(tw[2], rot1[2]),
+    )  # fmt: skip
+    # the pose'' directions: the joint velocity and J' stay
+    rot2 = rot_moved(2)
+    q_d = base[0]
+    with np.errstate(all="ignore"):
+        _, jd = jacobian_and_dot(robot, q, q_d, frames)
+        acc2 = np.concatenate([tw[1][None] + trans, rot2[1]])
+        q_dd2 = _mv(jac_inv, acc2 - _mv(jd, q_d))
+        bias2 = flange_jerk_bias(six(frames), six(q_d), q_dd2)
+        q_ddd2 = _mv(jac_inv, stack(tw[2], rot2[2]) - bias2)
+    moved = {0: outs0, 1: outs1, 2: (q_ddd2, q_ddd2, q_ddd2)}  # pose'': only q''' is read
+    partials: dict[int, dict[int, FloatArray]] = {}
+    for k in (1, 2, 3):
+        partials[k] = {}
+        for j in range(k):
+            diff = (moved[j][k - 1] - base[k - 1][None]) / step  # (direction, S, joint)
+            partials[k][j] = np.transpose(diff, (1, 2, 0)).reshape(n_s, 6, 6)
+    return partials

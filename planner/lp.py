@@ -171,23 +171,22 @@ def _solve(
 
     row, col, value = entries
     n = cost.size
-    lp: Any = highspy.HighsLp()
-    lp.num_col_ = n
-    lp.num_row_ = n_rows
-    lp.col_cost_ = np.asarray(cost, dtype=float)
-    lp.col_lower_ = np.clip(np.asarray(lower, dtype=float), -_INF, _INF)
-    lp.col_upper_ = np.clip(np.asarray(upper, dtype=float), -_INF, _INF)
-    lp.row_lower_ = lo_rows
-    lp.row_upper_ = np.clip(hi_rows, -_INF, _INF)
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_ = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=n))])
-    lp.a_matrix_.index_ = row.astype(np.int32)
-    lp.a_matrix_.value_ = np.asarray(value, dtype=float)
+    col_start = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=n))]).astype(np.int32)
     h = _solver()
     h.clearModel()
     h.setOptionValue("presolve", "choose" if presolve else "off")
     h.setOptionValue("simplex_scale_strategy", _DEFAULT_SCALE if scale else 0)
-    h.passModel(lp)
+    # the arrays straight to HiGHS (no HighsLp whose fields copy element by element)
+    h.passModel(
+        n, n_rows, value.size, int(highspy.MatrixFormat.kColwise), int(highspy.ObjSense.kMinimize),
+        0.0, np.asarray(cost, dtype=np.float64),
+        np.clip(np.asarray(lower, dtype=np.float64), -_INF, _INF),
+        np.clip(np.asarray(upper, dtype=np.float64), -_INF, _INF),
+        np.asarray(lo_rows, dtype=np.float64),
+        np.clip(np.asarray(hi_rows, dtype=np.float64), -_INF, _INF),
+        col_start, np.asarray(row, dtype=np.int32), np.asarray(value, dtype=np.float64),
+        np.zeros(n, dtype=np.int32),  # every column continuous
+    )  # fmt: skip
     basis = None if start is None else start[0].basis(n, start[1])
     if basis is not None:
         h.setBasis(basis)

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from .bspline import basis_matrix, constrained_least_squares, evaluate_derivatives
 from .ik import Branch, ik_flags
-from .jerk import joint_jet
+from .jerk import joint_jet, joint_jet_partials
 from .limits import Limits
 from .optimize import ratios_from_log
 from .path import PathProblem, sample_parameters
@@ -169,40 +169,12 @@ def _jet_partials(
     frames: FloatArray,
     jinv: FloatArray,
 ) -> dict[int, dict[int, FloatArray]]:
-    """Forward differences of the joint rates in the 18 lower-order pose-jet directions.
-
-    The 6 pose directions move q (to first order ``q + M h e_d``) and need new frames; the 12
-    rate directions reuse the frames and inverse Jacobian of the base samples.
-    """
-    h = JET_STEP
-    n_s = q.shape[0]
-    eye = np.eye(6) * h
-    jets = [np.repeat(j[None], 18, axis=0) for j in jet]
-    for order in range(3):
-        jets[order][6 * order : 6 * order + 6] += eye[:, None, :]
-    q_pose = q[None] + np.einsum("sij,dj->dsi", m, eye)
-    first = joint_jet(
-        problem.robot, problem.rotation, q_pose, jets[0][:6], jets[1][:6], jets[2][:6], jets[3][:6]
-    )
-    rest = joint_jet(
-        problem.robot,
-        problem.rotation,
-        np.broadcast_to(q, (12,) + q.shape),
-        jets[0][6:],
-        jets[1][6:],
-        jets[2][6:],
-        jets[3][6:],
-        frames=np.broadcast_to(frames, (12,) + frames.shape),
-        jac_inv=np.broadcast_to(jinv, (12,) + jinv.shape),
-    )
-    outs = tuple(np.concatenate([first[i], rest[i]]) for i in range(3))
-    partials: dict[int, dict[int, FloatArray]] = {}
-    for k in (1, 2, 3):
-        partials[k] = {}
-        for j in range(k):
-            diff = (outs[k - 1][6 * j : 6 * j + 6] - base[k - 1][0][None]) / h  # (dir, S, joint)
-            partials[k][j] = np.transpose(diff, (1, 2, 0)).reshape(n_s, 6, 6)
-    return partials
+    """Forward differences of the joint rates in the 18 lower-order pose-jet directions
+    (:func:`planner.jerk.joint_jet_partials`; ``base`` has a leading batch axis of 1)."""
+    return joint_jet_partials(
+        problem.robot, problem.rotation, q, jet, m, (base[0][0], base[1][0], base[2][0]), frames,
+        jinv, JET_STEP,
+    )  # fmt: skip
 
 
 def joint_gradient(

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from planner.ik import Branch
+from planner.jerk import joint_jet, joint_jet_partials
 from planner.path import PathProblem, key_points_in_pose_space
 from planner.scenario import Scenario, load_scenario
 from planner.smooth_terms import (
@@ -75,3 +76,32 @@ def test_column_maxima_are_each_columns_local_maxima() -> None:
         got = _column_maxima(v, 3, floor)
         for a in range(6):
             np.testing.assert_array_equal(got[a], local_maxima(v[:, a], 3, floor))
+
+
+def test_jet_partials_are_the_forward_differences_of_the_whole_joint_jet(paper: Scenario) -> None:
+    cubic = _problem(paper, 3, 0, "rest")
+    problem = _problem(paper, 5, 2, "rest-smooth")
+    ctrl = fit_control_points(cubic, problem, RATIOS)
+    rng = np.random.default_rng(4)
+    n_s = 30
+    interval, fraction = rng.integers(0, 5, n_s), rng.random(n_s)
+    x = np.log(RATIOS[1:] / RATIOS[0])[None]
+    qty = quantities(problem, BRANCH, x, ctrl, interval, fraction, np.zeros((n_s, 6)), False)
+    q = qty.joint_jet[0][0]
+    jet = [j[0] for j in qty.pose_jet]
+    q_d, q_dd, q_ddd, m, frames, jinv = joint_jet(problem.robot, problem.rotation, q, *jet)
+    step = 1e-6
+    got = joint_jet_partials(
+        problem.robot, problem.rotation, q, jet, m, (q_d, q_dd, q_ddd), frames, jinv, step
+    )
+    # every direction through the whole joint jet: q moved by M h e_d for the pose directions
+    for j in range(3):
+        for d in range(6):
+            moved = [p.copy() for p in jet]
+            moved[j][:, d] += step
+            q_moved = q + step * m[:, :, d] if j == 0 else q
+            outs = joint_jet(problem.robot, problem.rotation, q_moved, *moved)[:3]
+            for k in range(j + 1, 4):
+                want = (outs[k - 1] - (q_d, q_dd, q_ddd)[k - 1]) / step
+                scale = max(float(np.max(np.abs(want))), 1e-12)
+                assert np.max(np.abs(got[k][j][:, :, d] - want)) < 1e-9 * scale, (k, j, d)
