@@ -69,6 +69,9 @@ CERTIFY_SAMPLES_PER_SPAN = 256
 BRANCH_ITERATIONS = 8
 #: After this many iterations the branches far behind the best stop (optimize.PRUNE_MARGIN).
 BRANCH_PRUNE_AFTER = 3
+#: SLP iterations of every valid IK branch when they only start the smooth optimizer (which
+#: moves the ratios again): its own search ends in the same optimum from there.
+SMOOTH_START_ITERATIONS = 4
 POLISH_ITERATIONS = 100
 #: The optimum is checked on a grid this many times denser than the search's, and searched
 #: again there when it needs more than REFINE_TOLERANCE (relative) more time on it.
@@ -278,7 +281,7 @@ def plan(
         # every valid branch gets a short run from its best start, the best one (ties to the
         # preferred branch, see branch_preference) goes on to convergence
         valid = branch_preference(scenario, valid)
-        iterations = BRANCH_ITERATIONS + (0 if smooth else POLISH_ITERATIONS)
+        iterations = SMOOTH_START_ITERATIONS if smooth else BRANCH_ITERATIONS + POLISH_ITERATIONS
         stage = _Stage(progress, "exact", BRANCH_ITERATIONS * len(valid) + POLISH_ITERATIONS)
         firsts = np.array([starts[int(np.argmin(t_screen[branches.index(b)]))] for b in valid])
         best = best_result(

@@ -259,14 +259,14 @@ def optimize_smooth(
         if step is None:
             trust *= 0.5
             continue
-        x_new, ctrl_new, predicted = step
+        x_new, ctrl_new, predicted, system_new = step
         if predicted < CONVERGED_GAIN:  # the linear model has nothing left to give
             break
         t_new, q_new, dist_new, per_new = dense(x_new, ctrl_new)
         history.append(t_new)
         if math.isfinite(t_new) and t_new < t_cur * (1.0 - 1e-7):
             gain = (t_cur - t_new) / t_cur
-            cache = _SampleCache()  # a new point
+            cache = _SampleCache(system_new)  # a new point
             x, ctrl, q_dense, per_kind, t_cur, dist_cur = (
                 x_new,
                 ctrl_new,
@@ -319,7 +319,9 @@ class _SampleCache:
     dense-grid sample: a step after a rejected trial starts from the same point with more
     rows, and evaluates only the samples it has not seen (or needs partials of)."""
 
-    def __init__(self) -> None:
+    def __init__(self, system: tuple[FloatArray, FloatArray] | None = None) -> None:
+        #: the key-pose conditions (A (n-1, r, n_ctrl), R (n-1, r, 6)) at x and x + h e_i
+        self.system = system
         self.samples = np.zeros(0, dtype=int)  # sorted dense-grid indices
         self.partials = np.zeros(0, dtype=bool)  # whether each has the joint-map partials
         self.qty: Quantities | None = None
@@ -375,7 +377,7 @@ def _lp_step(
     extra_rows: ExtraRows | None = None,
     cache: _SampleCache | None = None,
     warm: WarmStart | None = None,
-) -> tuple[FloatArray, FloatArray, float] | None:
+) -> tuple[FloatArray, FloatArray, float, tuple[FloatArray, FloatArray]] | None:
     """One trust-region linear-programming step on the selected rows; the LP starts from
     ``warm``'s basis (the previous step's) when given.
 
@@ -402,7 +404,8 @@ def _lp_step(
             with_partials=partials if np.any(partials) else False, joint_batch=1,
         )  # fmt: skip
 
-    qty = (cache or _SampleCache()).get(sel, joint_samples, compute)
+    cache = cache or _SampleCache()
+    qty = cache.get(sel, joint_samples, compute)
     w = np.zeros(rk.size)  # row values at (x0, ctrl0)
     wx = np.zeros((rk.size, nf))  # and their gradients in x
     dw = np.zeros((rk.size, n_ctrl, 6))  # and in the control points
@@ -442,8 +445,9 @@ def _lp_step(
         egx, egp, eb = extra_rows.rows(x0, ctrl0)
         a_ub = np.vstack([a_ub, np.hstack([egx, egp, -egp, np.zeros((eb.size, 1))])])
         b_ub = np.concatenate([b_ub, eb])
-    knots, key_u, _ = problem.knots_and_keys(ratios_from_log(xs))
-    a_mat, rhs = problem.interpolation_system(knots, key_u)
+    if cache.system is None:  # the same point as the last step keeps its conditions
+        cache.system = _key_system(problem, xs)
+    a_mat, rhs = cache.system
     norm = np.linalg.norm(a_mat[0], axis=-1)[None, :, None]
     e = ((a_mat @ ctrl0 - rhs) / norm).reshape(nf + 1, -1)
     ea = np.kron(a_mat[0] / norm[0], np.eye(6))
@@ -465,8 +469,17 @@ def _lp_step(
         return None
     x = np.clip(x0 + v[:nf], -LOG_RATIO_BOUND, LOG_RATIO_BOUND)
     ctrl = ctrl0 + (v[nf : nf + nc] - v[nf + nc : nf + 2 * nc]).reshape(n_ctrl, 6)
-    # re-impose the key poses and end conditions at the new knots (least-norm correction)
-    knots, key_u, _ = problem.knots_and_keys(ratios_from_log(x))
-    a_new, r_new = problem.interpolation_system(knots, key_u)
-    ctrl = ctrl + np.linalg.pinv(a_new[0]) @ (r_new[0] - a_new[0] @ ctrl)
-    return x, ctrl, float(-v[-1])
+    # re-impose the key poses and end conditions at the new knots (least-norm correction);
+    # the conditions at x + h e_i too, which the next step needs when the trial is accepted
+    system = _key_system(problem, np.vstack([x, x + RATIO_STEP * np.eye(nf)]))
+    a_new, r_new = system[0][0], system[1][0]
+    ctrl = ctrl + np.linalg.pinv(a_new) @ (r_new - a_new @ ctrl)
+    return x, ctrl, float(-v[-1]), system
+
+
+def _key_system(problem: PathProblem, xs: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The key-pose and end conditions ``A P = R`` at log-ratio vectors xs (batch, n-2):
+    A (batch, r, n_ctrl) and R (batch, r, 6)."""
+    knots, key_u, _ = problem.knots_and_keys(ratios_from_log(xs))
+    a_mat, rhs = problem.interpolation_system(knots, key_u)
+    return a_mat, rhs
