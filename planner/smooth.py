@@ -264,7 +264,23 @@ def optimize_smooth(
             break
         t_new, q_new, dist_new, per_new = dense(x_new, ctrl_new)
         history.append(t_new)
-        if math.isfinite(t_new) and t_new < t_cur * (1.0 - 1e-7):
+        if not _shorter(t_new, t_cur):
+            # a failed trial: its maxima join the rows, the radius shrinks, and the point
+            # BACKTRACK of the way along its step is tried before another program is solved
+            trust *= REJECT_SHRINK
+            if per_new:
+                extra.update(
+                    select_rows(
+                        per_new, kinds, t_cur, settings.maxima_per_axis, ref_pts is not None
+                    )
+                )
+            x_new, ctrl_new, system_new = _part_of_step(
+                problem, x, ctrl, x_new, ctrl_new, BACKTRACK
+            )
+            predicted *= BACKTRACK  # the program's model is linear along its step
+            t_new, q_new, dist_new, per_new = dense(x_new, ctrl_new)
+            history.append(t_new)
+        if _shorter(t_new, t_cur):
             gain = (t_cur - t_new) / t_cur
             cache = _SampleCache(system_new)  # a new point
             x, ctrl, q_dense, per_kind, t_cur, dist_cur = (
@@ -280,8 +296,7 @@ def optimize_smooth(
             elif gain < 0.1 * predicted:
                 trust *= 0.5
             stalls = stalls + 1 if gain < settings.tolerance else 0
-        else:
-            trust *= REJECT_SHRINK
+        else:  # the shorter step failed too (the radius has shrunk already)
             if per_new:
                 extra.update(
                     select_rows(
@@ -307,6 +322,8 @@ MIN_TRUST = 1e-4
 TRUST_GROWTH = 3.0
 GROW_RATIO = 0.5
 REJECT_SHRINK = 0.5
+#: Fraction of a failed trial's step that is tried next (before a new program is solved).
+BACKTRACK = 0.5
 #: Largest relative reduction of T one step may predict.
 MAX_SPEEDUP_PER_STEP = 0.2
 #: A step predicting less than this relative reduction of T ends the search (0.07 ms of 7 s;
@@ -475,6 +492,29 @@ def _lp_step(
     a_new, r_new = system[0][0], system[1][0]
     ctrl = ctrl + np.linalg.pinv(a_new) @ (r_new - a_new @ ctrl)
     return x, ctrl, float(-v[-1]), system
+
+
+def _shorter(t_new: float, t_cur: float) -> bool:
+    """Whether a trial's least duration (s, inf when invalid) improves on the current one."""
+    return math.isfinite(t_new) and t_new < t_cur * (1.0 - 1e-7)
+
+
+def _part_of_step(
+    problem: PathProblem,
+    x0: FloatArray,
+    ctrl0: FloatArray,
+    x1: FloatArray,
+    ctrl1: FloatArray,
+    fraction: float,
+) -> tuple[FloatArray, FloatArray, tuple[FloatArray, FloatArray]]:
+    """The point ``fraction`` of the way from (x0, ctrl0) to (x1, ctrl1) (log-ratios (n-2,),
+    control points (n_ctrl, 6)), the key poses and end conditions re-imposed at its knots, and
+    its conditions at x and x + h e_i (see :func:`_key_system`)."""
+    x = x0 + fraction * (x1 - x0)
+    ctrl = ctrl0 + fraction * (ctrl1 - ctrl0)
+    system = _key_system(problem, np.vstack([x, x + RATIO_STEP * np.eye(x.size)]))
+    a_new, r_new = system[0][0], system[1][0]
+    return x, ctrl + np.linalg.pinv(a_new) @ (r_new - a_new @ ctrl), system
 
 
 def _key_system(problem: PathProblem, xs: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -1,16 +1,24 @@
 """The smooth optimizer's step machinery (issue 13): the log-ratio gradients of the joint rows
-by the chain rule against finite differences of the whole evaluation, and the row selection
-against the one-column-at-a-time definition of its local maxima."""
+by the chain rule against finite differences of the whole evaluation, the jet partials against
+the plain forward differences of the joint jet, the row selection against the
+one-column-at-a-time definition of its local maxima, the backtracked point of a failed trial,
+and the bundled scenarios' smooth durations against ``benchmarks/plan_reference.json``."""
 
 from __future__ import annotations
+
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from planner.ik import Branch
 from planner.jerk import joint_jet, joint_jet_partials
+from planner.optimize import ratios_from_log
 from planner.path import PathProblem, key_points_in_pose_space
+from planner.plan import PlanOptions, plan
 from planner.scenario import Scenario, load_scenario
+from planner.smooth import _part_of_step
 from planner.smooth_terms import (
     _column_maxima,
     fit_control_points,
@@ -18,7 +26,9 @@ from planner.smooth_terms import (
     local_maxima,
     quantities,
 )
+from tests.helpers import assert_every_sample_within_limits
 
+REFERENCE = Path(__file__).resolve().parents[1] / "benchmarks" / "plan_reference.json"
 RATIOS = np.array([0.2, 0.15, 0.2, 0.25, 0.2])
 BRANCH = Branch.from_index(4)  # the paper's branch
 
@@ -105,3 +115,33 @@ def test_jet_partials_are_the_forward_differences_of_the_whole_joint_jet(paper: 
                 want = (outs[k - 1] - (q_d, q_dd, q_ddd)[k - 1]) / step
                 scale = max(float(np.max(np.abs(want))), 1e-12)
                 assert np.max(np.abs(got[k][j][:, :, d] - want)) < 1e-9 * scale, (k, j, d)
+
+
+def test_a_backtracked_point_keeps_the_key_poses_and_lies_on_the_step(paper: Scenario) -> None:
+    cubic = _problem(paper, 3, 0, "rest")
+    problem = _problem(paper, 5, 2, "rest-smooth")
+    ctrl0 = fit_control_points(cubic, problem, RATIOS)
+    x0 = np.log(RATIOS[1:] / RATIOS[0])
+    rng = np.random.default_rng(8)
+    x1 = x0 + 0.05 * rng.normal(size=x0.size)
+    ctrl1 = ctrl0 + 0.002 * rng.normal(size=ctrl0.shape)  # the keys no longer hold
+    x, ctrl, (a_all, r_all) = _part_of_step(problem, x0, ctrl0, x1, ctrl1, 0.5)
+    np.testing.assert_allclose(x, 0.5 * (x0 + x1), rtol=0, atol=1e-15)
+    knots, key_u, _ = problem.knots_and_keys(ratios_from_log(x[None]))
+    a, r = problem.interpolation_system(knots, key_u)
+    assert np.max(np.abs(a[0] @ ctrl - r[0])) < 1e-9  # key poses and end conditions exact
+    # a least-norm correction of the halfway control points
+    assert np.max(np.abs(ctrl - 0.5 * (ctrl0 + ctrl1))) < 0.01
+    # the conditions handed to the next step: at x and at x + h e_i
+    assert a_all.shape[0] == x.size + 1
+    np.testing.assert_allclose(a_all[0], a[0], rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("name", ["paper", "paper-tool", "paper-smooth"])
+def test_bundled_scenarios_keep_their_smooth_duration(name: str) -> None:
+    reference = json.loads(REFERENCE.read_text())["bundled"][name]["smooth"]
+    scenario = load_scenario(name)
+    result = plan(scenario, PlanOptions(optimizer="smooth"))
+    assert result.feasible
+    assert abs(result.total_time_s - reference["T_s"]) <= 1e-3
+    assert_every_sample_within_limits(result.trajectory, scenario)
