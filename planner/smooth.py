@@ -11,13 +11,15 @@ corridor), the problem is the epigraph
 
 over a sampled constraint set. It is solved by sequential linear programming in a trust
 region: each step linearises the selected rows (analytic in P, see
-:mod:`planner.smooth_terms`; forward differences in x), solves one LP for (dx, dP, dT/T)
-with a small cost on moving control points, re-imposes the key poses exactly, and measures
-the true least duration on a dense grid. Better points are accepted (the radius grows when
-the LP predicted the gain well); worse ones shrink the radius and add their own maxima to the
-constraint set. The rows are re-selected at every step: the local maxima near the binding
-level of every constraint and axis (a fixed number per axis) and their grid neighbours.
-The caller certifies the result on a finer grid and on the output samples.
+:mod:`planner.smooth_terms`; forward differences of the pose jet in x), solves one LP for
+(dx, dP, dT/T) with a small cost on moving control points, re-imposes the key poses exactly,
+and measures the true least duration on a dense grid. Better points are accepted (the radius
+grows when the LP predicted the gain well); worse ones shrink the radius and add their own
+maxima to the constraint set, and the point half way along their step is tried next (a
+backtracking line search: one dense-grid evaluation instead of another program when it
+succeeds). The rows are re-selected at every step: the local maxima near the binding level of
+every constraint and axis (a fixed number per axis) and their grid neighbours. The caller
+certifies the result on a finer grid and on the output samples.
 """
 
 from __future__ import annotations

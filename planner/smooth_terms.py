@@ -10,7 +10,9 @@ by the chain rule ``d q^(k) / dP = sum_j (d q^(k) / d jet_j) N^(j)(u)``. The top
 linearly through ``M = J^-1 diag(I, E)`` (exact); the lower-order partials of the local
 kinematic map (q', q'' and q''' with respect to pose, pose', pose'') are forward differences
 of that 6-D map, all samples and directions in one batched call. Gradients with respect to
-``x`` are forward differences of the whole batch (the knots move).
+``x`` (the knots move) are forward differences of the pose jet over a batch of shifted ``x``;
+a joint row takes them through the chain rule with the same partials
+(:func:`joint_log_ratio_gradient`), so the IK and the joint rates are evaluated at one ``x``.
 
 The rows themselves are chosen here too: the local maxima of every constraint and axis on
 the dense grid near the binding level, with their grid neighbours (:func:`select_rows`).
