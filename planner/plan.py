@@ -70,7 +70,8 @@ BRANCH_ITERATIONS = 8
 #: After this many iterations the branches far behind the best stop (optimize.PRUNE_MARGIN).
 BRANCH_PRUNE_AFTER = 3
 #: SLP iterations of every valid IK branch when they only start the smooth optimizer (which
-#: moves the ratios again): its own search ends in the same optimum from there.
+#: moves the ratios again); from there it reaches the same T on every bundled scenario as
+#: from BRANCH_ITERATIONS (from 2, paper-smooth takes one control period longer).
 SMOOTH_START_ITERATIONS = 4
 POLISH_ITERATIONS = 100
 #: The optimum is checked on a grid this many times denser than the search's, and searched
