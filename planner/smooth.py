@@ -11,13 +11,15 @@ corridor), the problem is the epigraph
 
 over a sampled constraint set. It is solved by sequential linear programming in a trust
 region: each step linearises the selected rows (analytic in P, see
-:mod:`planner.smooth_terms`; forward differences in x), solves one LP for (dx, dP, dT/T)
-with a small cost on moving control points, re-imposes the key poses exactly, and measures
-the true least duration on a dense grid. Better points are accepted (the radius grows when
-the LP predicted the gain well); worse ones shrink the radius and add their own maxima to the
-constraint set. The rows are re-selected at every step: the local maxima near the binding
-level of every constraint and axis (a fixed number per axis) and their grid neighbours.
-The caller certifies the result on a finer grid and on the output samples.
+:mod:`planner.smooth_terms`; forward differences of the pose jet in x), solves one LP for
+(dx, dP, dT/T) with a small cost on moving control points, re-imposes the key poses exactly,
+and measures the true least duration on a dense grid. Better points are accepted (the radius
+grows when the LP predicted the gain well); worse ones shrink the radius and add their own
+maxima to the constraint set, and the point half way along their step is tried next (a
+backtracking line search: one dense-grid evaluation instead of another program when it
+succeeds). The rows are re-selected at every step: the local maxima near the binding level of
+every constraint and axis (a fixed number per axis) and their grid neighbours. The caller
+certifies the result on a finer grid and on the output samples.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from .smooth_terms import (
     constraint_kinds,
     join_samples,
     joint_gradient,
+    joint_log_ratio_gradient,
     kind_values,
     prune_rows,
     quantities,
@@ -258,14 +261,30 @@ def optimize_smooth(
         if step is None:
             trust *= 0.5
             continue
-        x_new, ctrl_new, predicted = step
+        x_new, ctrl_new, predicted, system_new = step
         if predicted < CONVERGED_GAIN:  # the linear model has nothing left to give
             break
         t_new, q_new, dist_new, per_new = dense(x_new, ctrl_new)
         history.append(t_new)
-        if math.isfinite(t_new) and t_new < t_cur * (1.0 - 1e-7):
+        if not _shorter(t_new, t_cur):
+            # a failed trial: its maxima join the rows, the radius shrinks, and the point
+            # BACKTRACK of the way along its step is tried before another program is solved
+            trust *= REJECT_SHRINK
+            if per_new:
+                extra.update(
+                    select_rows(
+                        per_new, kinds, t_cur, settings.maxima_per_axis, ref_pts is not None
+                    )
+                )
+            x_new, ctrl_new, system_new = _part_of_step(
+                problem, x, ctrl, x_new, ctrl_new, BACKTRACK
+            )
+            predicted *= BACKTRACK  # the program's model is linear along its step
+            t_new, q_new, dist_new, per_new = dense(x_new, ctrl_new)
+            history.append(t_new)
+        if _shorter(t_new, t_cur):
             gain = (t_cur - t_new) / t_cur
-            cache = _SampleCache()  # a new point
+            cache = _SampleCache(system_new)  # a new point
             x, ctrl, q_dense, per_kind, t_cur, dist_cur = (
                 x_new,
                 ctrl_new,
@@ -279,8 +298,7 @@ def optimize_smooth(
             elif gain < 0.1 * predicted:
                 trust *= 0.5
             stalls = stalls + 1 if gain < settings.tolerance else 0
-        else:
-            trust *= REJECT_SHRINK
+        else:  # the shorter step failed too (the radius has shrunk already)
             if per_new:
                 extra.update(
                     select_rows(
@@ -306,6 +324,8 @@ MIN_TRUST = 1e-4
 TRUST_GROWTH = 3.0
 GROW_RATIO = 0.5
 REJECT_SHRINK = 0.5
+#: Fraction of a failed trial's step that is tried next (before a new program is solved).
+BACKTRACK = 0.5
 #: Largest relative reduction of T one step may predict.
 MAX_SPEEDUP_PER_STEP = 0.2
 #: A step predicting less than this relative reduction of T ends the search (0.07 ms of 7 s;
@@ -318,7 +338,9 @@ class _SampleCache:
     dense-grid sample: a step after a rejected trial starts from the same point with more
     rows, and evaluates only the samples it has not seen (or needs partials of)."""
 
-    def __init__(self) -> None:
+    def __init__(self, system: tuple[FloatArray, FloatArray] | None = None) -> None:
+        #: the key-pose conditions (A (n-1, r, n_ctrl), R (n-1, r, 6)) at x and x + h e_i
+        self.system = system
         self.samples = np.zeros(0, dtype=int)  # sorted dense-grid indices
         self.partials = np.zeros(0, dtype=bool)  # whether each has the joint-map partials
         self.qty: Quantities | None = None
@@ -374,7 +396,7 @@ def _lp_step(
     extra_rows: ExtraRows | None = None,
     cache: _SampleCache | None = None,
     warm: WarmStart | None = None,
-) -> tuple[FloatArray, FloatArray, float] | None:
+) -> tuple[FloatArray, FloatArray, float, tuple[FloatArray, FloatArray]] | None:
     """One trust-region linear-programming step on the selected rows; the LP starts from
     ``warm``'s basis (the previous step's) when given.
 
@@ -398,41 +420,53 @@ def _lp_step(
     def compute(samples: NDArray[np.int_], partials: NDArray[np.bool_]) -> Quantities:
         return quantities(
             problem, branch, xs, ctrl0, interval[samples], fraction[samples], q_dense[samples],
-            with_partials=partials if np.any(partials) else False,
+            with_partials=partials if np.any(partials) else False, joint_batch=1,
         )  # fmt: skip
 
-    qty = (cache or _SampleCache()).get(sel, joint_samples, compute)
-    w = np.zeros((nf + 1, rk.size))
-    dw = np.zeros((rk.size, n_ctrl, 6))
+    cache = cache or _SampleCache()
+    qty = cache.get(sel, joint_samples, compute)
+    w = np.zeros(rk.size)  # row values at (x0, ctrl0)
+    wx = np.zeros((rk.size, nf))  # and their gradients in x
+    dw = np.zeros((rk.size, n_ctrl, 6))  # and in the control points
     for k, kind in enumerate(kinds):
         mask = rk == k
         if not np.any(mask):
             continue
         s, a = local[mask], ra[mask]
-        w[:, mask] = kind_values(kind, qty)[:, s, a] * rsign[mask]
+        sign = rsign[mask]
+        values = kind_values(kind, qty)[:, s, a] * sign
+        w[mask] = values[0]
+        if kind.joint:  # the chain rule through the pose jet: no IK at the shifted x
+            gx = joint_log_ratio_gradient(qty, kind.order, s, a, RATIO_STEP)
+            wx[mask] = gx * (sign / kind.scale[a])[:, None]
+        else:  # linear in the pose jet: the batch's own forward differences
+            wx[mask] = ((values[1:] - values[0]) / RATIO_STEP).T
         grad = (joint_gradient if kind.joint else cartesian_gradient)(qty, kind.order, s, a)
-        dw[mask] = grad * (rsign[mask] / kind.scale[a])[:, None, None]
+        dw[mask] = grad * (sign / kind.scale[a])[:, None, None]
     mask = rk == len(kinds)
     if np.any(mask) and ref_pts is not None and settings.corridor_m is not None:
         s = local[mask]
         d = qty.pose_jet[0][:, s, :3] - ref_pts[sel][s]
         c2 = (CORRIDOR_SLACK * settings.corridor_m) ** 2
-        w[:, mask] = np.sum(d * d, axis=-1) / c2
+        values = np.sum(d * d, axis=-1) / c2
+        w[mask] = values[0]
+        wx[mask] = ((values[1:] - values[0]) / RATIO_STEP).T
         dw[mask, :, :3] = 2.0 * np.einsum("rd,rc->rcd", d[0], qty.basis[0][0, s]) / c2
-    if not np.all(np.isfinite(w)) or not np.all(np.isfinite(dw)):
+    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(wx)) and np.all(np.isfinite(dw))):
         return None
     # linearised rows, divided by T^k:  w/T^k + grad w . d / T^k - k delta <= 1
     scale = 1.0 / t0**power
-    gx = ((w[1:] - w[0]) / RATIO_STEP).T * scale[:, None]
+    gx = wx * scale[:, None]
     gp = dw.reshape(rk.size, -1) * scale[:, None]
     a_ub = np.hstack([gx, gp, -gp, -power[:, None]])
-    b_ub = 1.0 - w[0] * scale
+    b_ub = 1.0 - w * scale
     if extra_rows is not None:  # rows gx dx + gp dP <= b of another constraint set
         egx, egp, eb = extra_rows.rows(x0, ctrl0)
         a_ub = np.vstack([a_ub, np.hstack([egx, egp, -egp, np.zeros((eb.size, 1))])])
         b_ub = np.concatenate([b_ub, eb])
-    knots, key_u, _ = problem.knots_and_keys(ratios_from_log(xs))
-    a_mat, rhs = problem.interpolation_system(knots, key_u)
+    if cache.system is None:  # the same point as the last step keeps its conditions
+        cache.system = _key_system(problem, xs)
+    a_mat, rhs = cache.system
     norm = np.linalg.norm(a_mat[0], axis=-1)[None, :, None]
     e = ((a_mat @ ctrl0 - rhs) / norm).reshape(nf + 1, -1)
     ea = np.kron(a_mat[0] / norm[0], np.eye(6))
@@ -454,8 +488,40 @@ def _lp_step(
         return None
     x = np.clip(x0 + v[:nf], -LOG_RATIO_BOUND, LOG_RATIO_BOUND)
     ctrl = ctrl0 + (v[nf : nf + nc] - v[nf + nc : nf + 2 * nc]).reshape(n_ctrl, 6)
-    # re-impose the key poses and end conditions at the new knots (least-norm correction)
-    knots, key_u, _ = problem.knots_and_keys(ratios_from_log(x))
-    a_new, r_new = problem.interpolation_system(knots, key_u)
-    ctrl = ctrl + np.linalg.pinv(a_new[0]) @ (r_new[0] - a_new[0] @ ctrl)
-    return x, ctrl, float(-v[-1])
+    # re-impose the key poses and end conditions at the new knots (least-norm correction);
+    # the conditions at x + h e_i too, which the next step needs when the trial is accepted
+    system = _key_system(problem, np.vstack([x, x + RATIO_STEP * np.eye(nf)]))
+    a_new, r_new = system[0][0], system[1][0]
+    ctrl = ctrl + np.linalg.pinv(a_new) @ (r_new - a_new @ ctrl)
+    return x, ctrl, float(-v[-1]), system
+
+
+def _shorter(t_new: float, t_cur: float) -> bool:
+    """Whether a trial's least duration (s, inf when invalid) improves on the current one."""
+    return math.isfinite(t_new) and t_new < t_cur * (1.0 - 1e-7)
+
+
+def _part_of_step(
+    problem: PathProblem,
+    x0: FloatArray,
+    ctrl0: FloatArray,
+    x1: FloatArray,
+    ctrl1: FloatArray,
+    fraction: float,
+) -> tuple[FloatArray, FloatArray, tuple[FloatArray, FloatArray]]:
+    """The point ``fraction`` of the way from (x0, ctrl0) to (x1, ctrl1) (log-ratios (n-2,),
+    control points (n_ctrl, 6)), the key poses and end conditions re-imposed at its knots, and
+    its conditions at x and x + h e_i (see :func:`_key_system`)."""
+    x = x0 + fraction * (x1 - x0)
+    ctrl = ctrl0 + fraction * (ctrl1 - ctrl0)
+    system = _key_system(problem, np.vstack([x, x + RATIO_STEP * np.eye(x.size)]))
+    a_new, r_new = system[0][0], system[1][0]
+    return x, ctrl + np.linalg.pinv(a_new) @ (r_new - a_new @ ctrl), system
+
+
+def _key_system(problem: PathProblem, xs: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The key-pose and end conditions ``A P = R`` at log-ratio vectors xs (batch, n-2):
+    A (batch, r, n_ctrl) and R (batch, r, 6)."""
+    knots, key_u, _ = problem.knots_and_keys(ratios_from_log(xs))
+    a_mat, rhs = problem.interpolation_system(knots, key_u)
+    return a_mat, rhs

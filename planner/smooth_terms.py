@@ -10,7 +10,9 @@ by the chain rule ``d q^(k) / dP = sum_j (d q^(k) / d jet_j) N^(j)(u)``. The top
 linearly through ``M = J^-1 diag(I, E)`` (exact); the lower-order partials of the local
 kinematic map (q', q'' and q''' with respect to pose, pose', pose'') are forward differences
 of that 6-D map, all samples and directions in one batched call. Gradients with respect to
-``x`` are forward differences of the whole batch (the knots move).
+``x`` (the knots move) are forward differences of the pose jet over a batch of shifted ``x``;
+a joint row takes them through the chain rule with the same partials
+(:func:`joint_log_ratio_gradient`), so the IK and the joint rates are evaluated at one ``x``.
 
 The rows themselves are chosen here too: the local maxima of every constraint and axis on
 the dense grid near the binding level, with their grid neighbours (:func:`select_rows`).
@@ -25,7 +27,7 @@ from numpy.typing import NDArray
 
 from .bspline import basis_matrix, constrained_least_squares, evaluate_derivatives
 from .ik import Branch, ik_flags
-from .jerk import joint_jet
+from .jerk import joint_jet, joint_jet_partials
 from .limits import Limits
 from .optimize import ratios_from_log
 from .path import PathProblem, sample_parameters
@@ -115,29 +117,36 @@ def quantities(
     fraction: FloatArray,
     q_hint: FloatArray,
     with_partials: bool | NDArray[np.bool_],
+    joint_batch: int | None = None,
 ) -> Quantities:
     """Evaluate the samples for log-ratios x (batch, n-2) and control points (n_ctrl, 6).
 
     ``q_hint`` (S, 6) picks the 2 pi offset of every joint (the dense grid's solution).
     ``with_partials``: compute the joint-map partials (for the first batch entry) at every
     sample (True), none (False) or where the mask (S,) is set (zeros elsewhere).
+    ``joint_batch``: the joint jet and ``m`` of the first ``joint_batch`` batch entries only
+    (the basis rows and the pose jet of all); None: of every entry.
     """
     knots, u = sample_parameters_of(problem, x, interval, fraction)
     basis = [basis_matrix(knots, problem.degree, u, k) for k in range(4)]
     jet = [b @ ctrl for b in basis]
-    tf = problem.flange_transforms(jet[0])
+    if joint_batch is not None:
+        jet_q = [j[:joint_batch] for j in jet]
+    else:
+        jet_q = jet
+    tf = problem.flange_transforms(jet_q[0])
     q = ik_flags(problem.robot, tf, branch.shoulder, branch.wrist, branch.elbow)
     q = q + 2.0 * np.pi * np.round((q_hint - q) / (2.0 * np.pi))
     bad = ~np.all(np.isfinite(q), axis=-1, keepdims=True)
     q_safe = np.where(bad, q_hint, q)
-    q_d, q_dd, q_ddd, m, frames, jinv = joint_jet(problem.robot, problem.rotation, q_safe, *jet)
+    q_d, q_dd, q_ddd, m, frames, jinv = joint_jet(problem.robot, problem.rotation, q_safe, *jet_q)
     partials: dict[int, dict[int, FloatArray]] = {}
     if with_partials is not False:
         mask = np.ones(q.shape[1], dtype=bool) if with_partials is True else with_partials
         sub = _jet_partials(
             problem,
             q_safe[0, mask],
-            [j[0, mask] for j in jet],
+            [j[0, mask] for j in jet_q],
             m[0, mask],
             (q_d[:, mask], q_dd[:, mask], q_ddd[:, mask]),
             frames[0, mask],
@@ -162,40 +171,12 @@ def _jet_partials(
     frames: FloatArray,
     jinv: FloatArray,
 ) -> dict[int, dict[int, FloatArray]]:
-    """Forward differences of the joint rates in the 18 lower-order pose-jet directions.
-
-    The 6 pose directions move q (to first order ``q + M h e_d``) and need new frames; the 12
-    rate directions reuse the frames and inverse Jacobian of the base samples.
-    """
-    h = JET_STEP
-    n_s = q.shape[0]
-    eye = np.eye(6) * h
-    jets = [np.repeat(j[None], 18, axis=0) for j in jet]
-    for order in range(3):
-        jets[order][6 * order : 6 * order + 6] += eye[:, None, :]
-    q_pose = q[None] + np.einsum("sij,dj->dsi", m, eye)
-    first = joint_jet(
-        problem.robot, problem.rotation, q_pose, jets[0][:6], jets[1][:6], jets[2][:6], jets[3][:6]
-    )
-    rest = joint_jet(
-        problem.robot,
-        problem.rotation,
-        np.broadcast_to(q, (12,) + q.shape),
-        jets[0][6:],
-        jets[1][6:],
-        jets[2][6:],
-        jets[3][6:],
-        frames=np.broadcast_to(frames, (12,) + frames.shape),
-        jac_inv=np.broadcast_to(jinv, (12,) + jinv.shape),
-    )
-    outs = tuple(np.concatenate([first[i], rest[i]]) for i in range(3))
-    partials: dict[int, dict[int, FloatArray]] = {}
-    for k in (1, 2, 3):
-        partials[k] = {}
-        for j in range(k):
-            diff = (outs[k - 1][6 * j : 6 * j + 6] - base[k - 1][0][None]) / h  # (dir, S, joint)
-            partials[k][j] = np.transpose(diff, (1, 2, 0)).reshape(n_s, 6, 6)
-    return partials
+    """Forward differences of the joint rates in the 18 lower-order pose-jet directions
+    (:func:`planner.jerk.joint_jet_partials`; ``base`` has a leading batch axis of 1)."""
+    return joint_jet_partials(
+        problem.robot, problem.rotation, q, jet, m, (base[0][0], base[1][0], base[2][0]), frames,
+        jinv, JET_STEP,
+    )  # fmt: skip
 
 
 def joint_gradient(
@@ -207,6 +188,31 @@ def joint_gradient(
     for j in range(order):
         d = qty.partials[order][j][samples, axes, :]
         grad = grad + np.einsum("rd,rc->rcd", d, qty.basis[j][0, samples])
+    return np.asarray(grad, dtype=np.float64)
+
+
+def joint_log_ratio_gradient(
+    qty: Quantities,
+    order: int,
+    samples: NDArray[np.int_],
+    axes: NDArray[np.int_],
+    step: float,
+) -> FloatArray:
+    """d q^(order)[s, a] / dx for rows (s, a): (rows, n-2), by the chain rule through the pose
+    jet at the first batch entry, ``sum_j (d q^(order) / d jet_j) (d jet_j / dx)``: the joint
+    map's partials (:attr:`Quantities.partials`, ``m`` for the top order) times the pose jet's
+    forward differences over the batch (entry ``1 + i`` at ``x + step e_i``). The IK and the
+    joint rates are needed at the first entry only (see ``joint_batch`` of
+    :func:`quantities`); the samples need their partials when ``order > 0``."""
+
+    def jet_rate(j: int) -> FloatArray:  # (n-2, rows, 6)
+        jet = qty.pose_jet[j][:, samples]
+        return np.asarray((jet[1:] - jet[0]) / step, dtype=np.float64)
+
+    grad = np.einsum("rd,ird->ri", qty.m[0, samples, axes, :], jet_rate(order))
+    for j in range(order):
+        d = qty.partials[order][j][samples, axes, :]
+        grad = grad + np.einsum("rd,ird->ri", d, jet_rate(j))
     return np.asarray(grad, dtype=np.float64)
 
 
@@ -305,6 +311,22 @@ def local_maxima(v: FloatArray, count: int, floor: float) -> NDArray[np.int_]:
     return peaks[np.argsort(-v[peaks])][:count]
 
 
+def _column_maxima(v: FloatArray, count: int, floor: float) -> list[NDArray[np.int_]]:
+    """:func:`local_maxima` of every column of v (S, axes), all columns compared at once."""
+    empty = np.zeros(0, dtype=int)
+    if not np.any(v >= floor):  # no column reaches the floor (most kinds far from binding)
+        return [empty] * v.shape[1]
+    inf = np.full((1, v.shape[1]), -np.inf)
+    left = np.concatenate([inf, v[:-1]])
+    right = np.concatenate([v[1:], inf])
+    mask = (v >= left) & (v >= right) & (v >= floor)
+    out = []
+    for a in range(v.shape[1]):
+        peaks = np.flatnonzero(mask[:, a])
+        out.append(peaks[np.argsort(-v[peaks, a])][:count] if peaks.size else empty)
+    return out
+
+
 def prune_rows(
     rows: dict[tuple[int, int, int], float],
     per_kind: list,  # type: ignore[type-arg]
@@ -335,13 +357,12 @@ def select_rows(
     for k, kind in enumerate(kinds):
         v = per_kind[k]
         floor = 0.5 if kind.power == 0 else (SELECT_FRACTION * t_need) ** kind.power
-        for a in range(kind.axes):
-            col = np.abs(v[:, a])
-            for s in local_maxima(col, count, floor):
+        for a, peaks in enumerate(_column_maxima(np.abs(v), count, floor)):
+            for s in peaks.tolist():
                 sign = float(np.sign(v[s, a]) or 1.0)
                 for n in (s - 1, s, s + 1):
-                    if 0 <= n < col.size:
-                        rows[(k, int(n), a)] = sign
+                    if 0 <= n < v.shape[0]:
+                        rows[(k, n, a)] = sign
     if corridor:
         d = per_kind[len(kinds)]
         for s in local_maxima(d, 2 * count, 0.5):
