@@ -141,6 +141,10 @@ class Evaluator:
             for lo in range(0, ratios.shape[0], group)
         ]  # fmt: skip
 
+    def samples_per_path(self, n_intervals: int) -> int:
+        """Samples of one path of ``n_intervals`` intervals (``per_span`` per knot span)."""
+        return (n_intervals * (self.problem.extra_knots + 1) + 2) * self.per_span + 1
+
     def span_interval(self, ratios: FloatArray) -> NDArray[np.int_]:
         """Key-pose interval (spans,) of every knot span for ratios (n-1,)."""
         return span_intervals(self.problem, ratios)
@@ -207,6 +211,23 @@ GROW_RATIO = 0.75
 #: Searches of other branches this much slower than the best one after a few iterations are
 #: given up (their rows differ, but a few iterations in, T is within ~0.5 % of its end).
 PRUNE_MARGIN = 0.03
+#: LPs of more rows than this go through HiGHS's presolve; below it (the paper's ~130) the
+#: presolve costs more than it saves (half of a small program's solve time), above it (from
+#: ~1,000 rows, 48 key poses and more) it saves up to half.
+PRESOLVE_ROWS = 1000
+#: Trials whose evaluation with their forward differences has at most this many samples in
+#: all are evaluated together with them, in one call, before it is known which are accepted:
+#: a path evaluation costs a fixed ~1.5 ms per call (the equivalent of ~700 samples) on top of
+#: ~2 us per sample, so for small paths (the paper: 85 samples) the call saved on an accepted
+#: trial outweighs the differences wasted on a rejected one (2 of ~3 trials are accepted).
+SPECULATE_SAMPLES = 2048
+#: A search behind the best one by more than this many times the gain its LP predicts, times
+#: the most it can predict over the iterations it has left before only the best goes on
+#: (``keep_best_after``), stops: its radius at most doubles per step, and the LP's predicted
+#: gain is concave in the radius (at most doubles with it), so its linear model cannot reach
+#: the best by then; the factor allows for steps that gain more than predicted (they gain
+#: 0.75-0.95 of it near the end).
+CATCH_UP = 2.0
 #: Accepted steps gaining less than this fraction of T, ``STALLS`` in a row, end the search
 #: (0.01 %: 0.8 ms of the paper's 7.8 s, a tenth of its control period).
 STALL_GAIN = 1e-4
@@ -239,7 +260,14 @@ def _rows(
     """
     h = np.exp(y)
     total = h.sum(axis=1)
-    sr = evaluate.spans(h / total[:, None], branches, paired=True)
+    return _span_rows(evaluate.spans(h / total[:, None], branches, paired=True), total)
+
+
+def _span_rows(
+    sr: SpanRatios, total: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArray[np.int_], FloatArray]:
+    """:func:`_rows` of span ratios ``sr`` (batch of paths at unit time) at the durations
+    ``total`` (batch,) s."""
     cols, spans, scales = [], [], []
     need = np.where(sr.valid, 0.0, np.inf)
     with np.errstate(all="ignore"):
@@ -290,6 +318,7 @@ def optimize_exact_branches(
     keep_best_after: int | None = None,
     *,
     merge: bool = True,
+    start_rows: SpanRatios | None = None,
 ) -> list[OptimizationResult]:
     """One SLP search per (branch, start) pair: ``branches[i]`` from ratios ``starts[i]``
     (k, n-1), all searches advancing in lockstep so that each iteration is one batched path
@@ -307,6 +336,8 @@ def optimize_exact_branches(
     iterations only the best search (:func:`best_result`'s choice) goes on.
 
     ``on_iteration`` is called once per search and iteration with the best duration so far (s).
+    ``start_rows``: the rows of ``starts`` (path i: ``starts[i]`` in ``branches[i]``,
+    :meth:`Evaluator.spans`), when the caller has evaluated them already.
     """
     n_int = starts.shape[1]
     spacing = min(COLOR_SPACING, n_int)
@@ -319,13 +350,29 @@ def optimize_exact_branches(
         """Forward differences (len(which), colors, R) of the rows at log-durations y."""
         batch = (y[:, None, :] + directions[None]).reshape(-1, n_int)
         ld = _rows(evaluate, [branches[i] for i in which for _ in range(spacing)], batch)[0]
-        ld = ld.reshape(len(which), spacing, -1)
-        with np.errstate(invalid="ignore"):
-            grad = (ld - log_d[:, None, :]) / FD_STEP
-        return np.nan_to_num(grad, posinf=0.0, neginf=0.0)
+        return _gradient(ld.reshape(len(which), spacing, -1), log_d)
+
+    def with_differences(
+        y: FloatArray, which: list[int]
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Rows ``(log d (len(which), R), least duration (len(which),) s, forward
+        differences (len(which), colors, R))`` of log-durations y, in one evaluation."""
+        batch = y[:, None, :] + np.vstack([np.zeros((1, n_int)), directions])[None]
+        ld, need, _, _ = _rows(
+            evaluate, [branches[i] for i in which for _ in range(spacing + 1)],
+            batch.reshape(-1, n_int),
+        )  # fmt: skip
+        ld = ld.reshape(len(which), spacing + 1, -1)
+        return ld[:, 0], need[:: spacing + 1], _gradient(ld[:, 1:], ld[:, 0])
+
+    # small trials are evaluated with their differences, in one call (see SPECULATE_SAMPLES)
+    together = SPECULATE_SAMPLES // evaluate.samples_per_path(n_int)
 
     y0 = np.log(starts)
-    log_d0, t0, row_span, row_scale = _rows(evaluate, branches, y0)
+    if start_rows is None:
+        log_d0, t0, row_span, row_scale = _rows(evaluate, branches, y0)
+    else:
+        log_d0, t0, row_span, row_scale = _span_rows(start_rows, starts.sum(axis=1))
     live = [i for i in range(len(branches)) if np.isfinite(t0[i]) and t0[i] < _BIG_S]
     groups = _same_searches(y0, log_d0, t0, row_scale, live if merge else [])
     groups.update({i: [i] for i in live if not merge})
@@ -356,17 +403,33 @@ def optimize_exact_branches(
                 search.done = True
             else:
                 steps[i] = step
+        if keep_best_after is not None and iteration < keep_best_after:
+            # searches that cannot catch up with the best before only the best goes on stop
+            left = 2.0 ** (keep_best_after - iteration) - 1.0
+            behind = [
+                i for i, (_, predicted) in steps.items()
+                if state[i].cur.duration_s - best_so_far > CATCH_UP * predicted * left
+            ]  # fmt: skip
+            for i in behind:
+                state[i].done = True
+                del steps[i]
         if not steps:
             break
-        # the trials' rows first; the differences only of those accepted (a rejected
-        # trial's would be thrown away)
+        # the trials' rows, with their differences when small (SPECULATE_SAMPLES); else the
+        # differences afterwards, only of those accepted (a rejected trial's are unused)
         which = list(steps)
         y_trial = np.vstack([steps[i][0] for i in which])
-        log_d, need, _, _ = _rows(evaluate, [branches[i] for i in which], y_trial)
-        better = [j for j, i in enumerate(which) if state[i].cur.duration_s - need[j] > 0.0]
-        grads = np.zeros((len(which), spacing, log_d.shape[1]))
-        if better:
-            grads[better] = differences(y_trial[better], log_d[better], [which[j] for j in better])
+        if len(which) * (spacing + 1) <= together:
+            log_d, need, grads = with_differences(y_trial, which)
+            better = [j for j, i in enumerate(which) if state[i].cur.duration_s - need[j] > 0.0]
+        else:
+            log_d, need, _, _ = _rows(evaluate, [branches[i] for i in which], y_trial)
+            better = [j for j, i in enumerate(which) if state[i].cur.duration_s - need[j] > 0.0]
+            grads = np.zeros((len(which), spacing, log_d.shape[1]))
+            if better:
+                grads[better] = differences(
+                    y_trial[better], log_d[better], [which[j] for j in better]
+                )
         for j, i in enumerate(which):
             trial = _Point(y_trial[j], float(need[j]), log_d[j], grads[j], row_span, row_scale)
             state[i].update(trial, steps[i][1])
@@ -491,7 +554,9 @@ class _Search:
         jac = _jacobian(cur.grad[:, sel], row_interval[sel], colour, offsets, n_int)
         h_tight = h * cur.duration_s / h.sum()
         bound = np.full(n_int, self.trust)
-        dy = solve_lp_sparse(h_tight, jac, -log_d[sel], -bound, bound)
+        dy = solve_lp_sparse(
+            h_tight, jac, -log_d[sel], -bound, bound, presolve=sel.size > PRESOLVE_ROWS
+        )
         if dy is None:
             return None
         predicted = -float(h_tight @ dy)
@@ -520,6 +585,15 @@ class _Search:
         self.history.append(self.cur.duration_s)
         if self.trust < MIN_TRUST or self.stalls >= STALLS:
             self.done = True
+
+
+def _gradient(shifted: FloatArray, log_d: FloatArray) -> FloatArray:
+    """Forward differences (batch, colors, R) of rows ``log_d`` (batch, R) from their values
+    ``shifted`` (batch, colors, R) one :data:`FD_STEP` along each colour direction (0 where
+    either is not finite)."""
+    with np.errstate(invalid="ignore"):
+        grad = (shifted - log_d[:, None, :]) / FD_STEP
+    return np.nan_to_num(grad, posinf=0.0, neginf=0.0)
 
 
 def _jacobian(

@@ -11,7 +11,6 @@ from .errors import PlannerError, ResourceLimitExceeded
 from .feasibility import MODES
 from .optimize import GeneticSettings
 from .path import DEGREES, MAX_EXTRA_KNOTS
-from .smooth import SmoothSettings
 
 OPTIMIZERS: tuple[str, ...] = ("exact", "ga", "smooth")
 
@@ -64,10 +63,13 @@ class PlanOptions:
             raise PlannerError(f"extra knots must be 0-{MAX_EXTRA_KNOTS}, got {self.extra_knots}")
         if self.optimizer != "smooth" and (self.margin or self.corridor_mm is not None):
             raise PlannerError("margin and corridor apply to the smooth optimizer only")
-        SmoothSettings(
-            margin=self.margin,
-            corridor_m=None if self.corridor_mm is None else self.corridor_mm * 1e-3,
-        )
+        if self.optimizer == "smooth":  # (the others have no margin and no corridor)
+            from .smooth import SmoothSettings
+
+            SmoothSettings(
+                margin=self.margin,
+                corridor_m=None if self.corridor_mm is None else self.corridor_mm * 1e-3,
+            )
         if self.feasibility not in MODES:
             raise PlannerError(
                 f"unknown feasibility mode {self.feasibility!r} (expected exact or hull)"

@@ -11,13 +11,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .bounds import MAX_DURATION_S, check_samples
 from .certify import CHUNK_SAMPLES, Certificate, certify_path
-from .collision import Clearance, CollisionModel, certify_clearance
 from .controllers import get_generation
 from .errors import (
     InfeasibleTrajectoryError,
@@ -26,7 +26,7 @@ from .errors import (
     UnreachablePoseError,
 )
 from .feasibility import POWERS, UnitRatios, sorted_unique
-from .ik import ALL_BRANCHES, Branch, ik_branch
+from .ik import ALL_BRANCHES, Branch, ik_flags
 from .limits import Limits
 from .optimize import (
     TIE_S,
@@ -46,10 +46,12 @@ from .path import PathProblem, check_key_poses, problem_for_scenario, sample_par
 from .result import ConstraintReport, PlanResult
 from .safety import CONSTRAINT_AXES, describe_safety_limit, elbow_position_velocity
 from .scenario import Scenario
-from .smooth import SmoothSettings, optimize_smooth
-from .smooth_terms import corridor_distance_m, fit_control_points
 from .so3 import matrix_to_rotvec, pose_rotvec_to_matrix
+from .spans import SpanRatios
 from .trajectory import Trajectory
+
+if TYPE_CHECKING:  # collision worlds and the smooth optimizer: imported where they are used
+    from .collision import Clearance, CollisionModel
 
 FloatArray = NDArray[np.float64]
 
@@ -93,14 +95,11 @@ def candidate_branches(scenario: Scenario) -> list[Branch]:
     if scenario.start_configuration_rad is None:
         return list(ALL_BRANCHES)
     start = scenario.start_configuration_rad
-    first = pose_rotvec_to_matrix(scenario.key_poses[0])
-    out = []
-    for b in ALL_BRANCHES:
-        q = ik_branch(scenario.robot, first, b)
-        if np.all(np.isfinite(q)):
-            d = np.abs((q - start + np.pi) % (2 * np.pi) - np.pi)
-            if np.max(d) < 1e-3:
-                out.append(b)
+    q = _first_pose_solutions(scenario, list(ALL_BRANCHES))
+    with np.errstate(invalid="ignore"):
+        d = np.max(np.abs((q - start + np.pi) % (2 * np.pi) - np.pi), axis=1)
+    ok = np.all(np.isfinite(q), axis=1) & (d < 1e-3)
+    out = [b for b, near in zip(ALL_BRANCHES, ok.tolist(), strict=True) if near]
     if not out:
         raise UnreachablePoseError(
             f"start configuration {np.degrees(start).round(3).tolist()} deg does not reach "
@@ -128,22 +127,30 @@ def branch_preference(scenario: Scenario, branches: list[Branch]) -> list[Branch
     Then, and among equal ones, the IK branch table's order (index 0..7).
     """
     table = sorted(branches, key=lambda b: b.index)
-    first = pose_rotvec_to_matrix(scenario.key_poses[0])
+    if not table:
+        return table
     robot = scenario.robot
-    solutions = {b.index: ik_branch(robot, first, b) for b in table}
+    q = _first_pose_solutions(scenario, table)  # (branches, 6) rad
     start = scenario.start_configuration_rad
+    finite = np.all(np.isfinite(q), axis=1)
+    if start is not None:
+        with np.errstate(invalid="ignore"):
+            rank = np.max(np.abs((q - start + np.pi) % (2 * np.pi) - np.pi), axis=1)
+    else:
+        elbow, _ = elbow_position_velocity(robot.d, robot.a, robot.alpha, robot.theta_offset,
+                                           np.nan_to_num(q), np.zeros(6))  # fmt: skip
+        rank = -np.round(elbow[:, 2] / ELBOW_HEIGHT_TIE_M)
+    keys = dict(zip(table, np.where(finite, rank, np.inf).tolist(), strict=True))
+    return sorted(table, key=keys.__getitem__)
 
-    def key(b: Branch) -> float:
-        q = solutions[b.index]
-        if not np.all(np.isfinite(q)):
-            return math.inf
-        if start is not None:
-            return float(np.max(np.abs((q - start + np.pi) % (2 * np.pi) - np.pi)))
-        elbow, _ = elbow_position_velocity(robot.d, robot.a, robot.alpha, robot.theta_offset, q,
-                                           np.zeros(6))  # fmt: skip
-        return -round(float(elbow[2]) / ELBOW_HEIGHT_TIE_M)
 
-    return sorted(table, key=key)
+def _first_pose_solutions(scenario: Scenario, branches: list[Branch]) -> FloatArray:
+    """The IK solutions (len(branches), 6) rad of the first key pose, one per branch (NaN
+    rows where a branch does not reach it), in one vectorized call."""
+    first = pose_rotvec_to_matrix(scenario.key_poses[0])
+    flags = np.array([[b.shoulder, b.wrist, b.elbow] for b in branches], dtype=float)
+    targets = np.broadcast_to(first, (len(branches), 4, 4))
+    return ik_flags(scenario.robot, targets, flags[:, 0], flags[:, 1], flags[:, 2])
 
 
 def _preferred_branch(
@@ -231,7 +238,14 @@ def plan(
     if opts.intervals_s is not None:
         given = np.asarray(opts.intervals_s, dtype=float)
         starts = given[None, :] / given.sum()
-    screen = evaluate(starts, branches)
+    start_rows: SpanRatios | None = None
+    if opts.optimizer != "ga" and opts.intervals_s is None and opts.feasibility == "exact":
+        # the starts in rows, which the search goes on from: their maxima are the whole paths'
+        # ratios on the same samples (planner.spans); where they lie is not needed here
+        start_rows = evaluate.spans(starts, branches)
+        screen = UnitRatios(start_rows.maxima(), {}, start_rows.valid)
+    else:
+        screen = evaluate(starts, branches)
     t_screen = screen.min_duration().reshape(len(branches), starts.shape[0])
     valid = [
         b for i, b in enumerate(branches) if np.any(screen.valid.reshape(len(branches), -1)[i])
@@ -280,7 +294,10 @@ def plan(
         valid = branch_preference(scenario, valid)
         iterations = BRANCH_ITERATIONS + (0 if smooth else POLISH_ITERATIONS)
         stage = _Stage(progress, "exact", BRANCH_ITERATIONS * len(valid) + POLISH_ITERATIONS)
-        firsts = np.array([starts[int(np.argmin(t_screen[branches.index(b)]))] for b in valid])
+        rows = [branches.index(b) for b in valid]
+        first = np.argmin(t_screen[rows], axis=1)  # each branch's best start
+        firsts = starts[first]
+        paths = np.array(rows) * starts.shape[0] + first  # their paths in the screen
         best = best_result(
             optimize_exact_branches(
                 evaluate,
@@ -290,6 +307,7 @@ def plan(
                 on_iteration=stage.callback,
                 prune_after=BRANCH_PRUNE_AFTER,
                 keep_best_after=BRANCH_ITERATIONS,
+                start_rows=None if start_rows is None else start_rows.select(paths),
             )
         )
         if not math.isfinite(best.duration_s):
@@ -302,6 +320,9 @@ def plan(
         branch, ratios, duration = best.branch, best.ratios, best.duration_s
     spline = None
     if smooth:
+        from .smooth import SmoothSettings, optimize_smooth
+        from .smooth_terms import fit_control_points
+
         smooth_problem = _problem(scenario, spline_degree(opts), spline_extra_knots(opts))
         smooth_settings = SmoothSettings(
             margin=opts.margin,
@@ -352,6 +373,8 @@ def _collision_model(scenario: Scenario) -> CollisionModel | None:
     """The scenario's collision world compiled for its arm, or None without a world."""
     if scenario.world is None:
         return None
+    from .collision import CollisionModel
+
     return CollisionModel(scenario.world, scenario.robot)
 
 
@@ -380,6 +403,8 @@ def _clear_of_collisions(
             intervals collide: they are judged as given).
     """
     from .avoid import TARGET_MARGIN_M, CollisionRows, CollisionUnavoidable, clear_spline
+    from .smooth import SmoothSettings, optimize_smooth
+    from .smooth_terms import fit_control_points
 
     clearance = _clearance(scenario, model, result)
     if clearance.ok:
@@ -463,6 +488,8 @@ def _pair_clearance(model: CollisionModel, pair: str) -> float:
 
 
 def _clearance(scenario: Scenario, model: CollisionModel, result: PlanResult) -> Clearance:
+    from .collision import certify_clearance
+
     traj = result.trajectory
     return certify_clearance(
         model, traj.t_s, traj.q_rad, traj.qd_rad_s, scenario.limits.joint_acceleration_rad_s2
@@ -645,6 +672,8 @@ def _certify(
         evaluated = np.asarray(opts.intervals_s, dtype=float)
     corridor = None
     if spline is not None:
+        from .smooth_terms import corridor_distance_m
+
         reference = spline[2]
 
         def corridor(u_chunk: FloatArray, positions_m: FloatArray) -> float:

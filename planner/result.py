@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .collision import Clearance
 from .feasibility import POWERS
-from .geometry import World
 from .ik import Branch
 from .options import PlanOptions, spline_degree, spline_extra_knots
 from .path import PathProblem, problem_for_scenario
 from .scenario import Scenario
 from .trajectory import Trajectory
+
+if TYPE_CHECKING:  # plans with a collision world only
+    from .collision import Clearance
+    from .geometry import World
 
 FloatArray = NDArray[np.float64]
 

@@ -16,23 +16,24 @@ import sys
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .bounds import MAX_KEY_POSES, MAX_POSITION_MM, MAX_ROTATION_VECTOR_RAD, MAX_SCENARIO_BYTES
-from .calibration import ArmCalibration, CalibrationError, read_calibration
 from .controllers import CONTROL_RATES_HZ, RATES_TEXT
 from .errors import ResourceLimitExceeded, ScenarioError
-from .geometry import World
 from .ik import ALL_BRANCHES, Branch
 from .limits import Limits
 from .orientation import ROTATIONS
 from .robot import RobotModel, get_robot
 from .safety import SCENARIO_KEYS as SAFETY_SCENARIO_KEYS
 from .safety import SafetyLimits, safety_value_problem
-from .world_parse import parse_collision_limits, parse_obstacles, parse_tool_geometry
+
+if TYPE_CHECKING:  # calibrated arms and collision worlds: imported where they are read
+    from .calibration import ArmCalibration
+    from .geometry import World
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -463,7 +464,9 @@ def _world(data: dict[str, Any], robot: RobotModel, source: str) -> World | None
     collision = data.get("limits", {}).get("collision")
     if "obstacle" not in data and "tool_geometry" not in robot_t and collision is None:
         return None
+    from .geometry import World
     from .link_capsules import link_capsules
+    from .world_parse import parse_collision_limits, parse_obstacles, parse_tool_geometry
 
     try:
         link_capsules(robot.name)
@@ -554,6 +557,8 @@ def _calibration(robot_t: dict[str, Any], robot: RobotModel, source: str) -> Arm
     name = robot_t.get("calibration")
     if name is None:
         return None
+    from .calibration import read_calibration
+
     path = Path(name)
     if not path.is_absolute() and not source.startswith(("bundled:", "<")):
         path = Path(source).parent / path
@@ -569,6 +574,8 @@ def check_calibration(
     Raises:
         CalibrationError: another robot model, or deltas beyond the plausible ones.
     """
+    from .calibration import CalibrationError
+
     if calibration.robot != robot.name:
         raise CalibrationError(f"is for a {calibration.robot}, the scenario's arm is a "
                                f"{robot.name}", source=source, key="robot")  # fmt: skip

@@ -47,6 +47,11 @@ class SpanRatios:
     rows: tuple[tuple[str, FloatArray, NDArray[np.int_]], ...]
     valid: NDArray[np.bool_]
 
+    def select(self, paths: NDArray[np.int_]) -> SpanRatios:
+        """The rows of the paths ``paths`` (k,) of the batch, in that order."""
+        rows = tuple((name, v[paths], span) for name, v, span in self.rows)
+        return SpanRatios(rows, self.valid[paths])
+
     def maxima(self) -> dict[str, FloatArray]:
         """Constraint -> (batch, axes): the largest ratio over the rows (the whole path)."""
         out: dict[str, FloatArray] = {}

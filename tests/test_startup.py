@@ -137,3 +137,25 @@ def test_plan_imports_no_scipy_nor_numpy_ma(tmp_path: Path, optimizer: str) -> N
     assert "numpy.ma" not in names, sorted(n for n in names if n.startswith("numpy"))
     if optimizer == "ga":
         assert "highspy" not in names
+
+
+#: planner and urtraj modules that planning the paper exactly into a summary never uses: the
+#: collision world, the smooth optimizer, calibrations, batches, figures and the sidecar
+#: (written with --out only); each is imported where it is used
+NOT_FOR_THE_PAPER = ("planner.collision", "planner.geometry", "planner.distance",
+                     "planner.link_capsules", "planner.world_parse", "planner.stl",
+                     "planner.avoid", "planner.smooth", "planner.smooth_terms",
+                     "planner.calibration", "urtraj.batch", "urtraj.batch_pool",
+                     "urtraj.batch_dask", "urtraj.figures", "urtraj.sidecar")  # fmt: skip
+
+
+def test_planning_the_paper_imports_only_what_it_uses(tmp_path: Path) -> None:
+    summary = tmp_path / "paper.summary.json"
+    names = _imported_modules(["plan", "paper", "--quiet", "--summary", str(summary)], tmp_path)
+    assert summary.is_file() and "planner.plan" in names and "highspy" in names
+    assert not names & set(NOT_FOR_THE_PAPER), sorted(names & set(NOT_FOR_THE_PAPER))
+    # with --out the sidecar is written, still without the calibration module
+    out = tmp_path / "paper.csv"
+    names = _imported_modules(["plan", "paper", "--quiet", "--out", str(out)], tmp_path)
+    assert out.is_file() and "urtraj.sidecar" in names
+    assert not names & (set(NOT_FOR_THE_PAPER) - {"urtraj.sidecar"})

@@ -146,12 +146,13 @@ def plan_outputs(result: PlanResult, *, out: str | Path | None, summary: str | P
     ``summary``), the trajectory CSV and its sidecar (when ``out`` and the plan is feasible or
     ``allow_infeasible``). The CSV's text is a generator of chunks (bounded memory)."""
     from .files import json_text
-    from .sidecar import sidecar_content, sidecar_path
 
     outputs: list[tuple[str | Path, Text]] = []
     if summary:
         outputs.append((summary, json_text(result.summary())))
     if out and (result.feasible or allow_infeasible):
+        from .sidecar import sidecar_content, sidecar_path
+
         outputs.append((out, result.trajectory.csv_chunks()))
         outputs.append((sidecar_path(out), json_text(sidecar_content(result))))
     return outputs

@@ -52,7 +52,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from planner.calibration import ArmCalibration
 from planner.controllers import CONTROL_RATES_HZ, PERIOD_TOLERANCE_S, RATES_TEXT
 from planner.errors import ScenarioError
 from planner.limits import Limits, LimitsFormatError
@@ -65,6 +64,7 @@ from .errors import UserError
 from .files import write_json
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
+    from planner.calibration import ArmCalibration
     from planner.geometry import World
     from planner.result import PlanResult
 
@@ -373,6 +373,8 @@ def _calibration(
     deltas = {k: _numbers(path, raw, k, 6, k.rsplit("_", 1)[-1]) for k in _DELTA_KEYS}
     if any(v is None for v in deltas.values()):
         raise SidecarError(path, "needs 6 numbers per delta (m, rad), not null", key=key)
+    from planner.calibration import ArmCalibration
+
     cal = ArmCalibration(robot.name, **deltas)  # type: ignore[arg-type]
     try:
         cal.check_plausible()
