@@ -2,7 +2,8 @@
 
 ``highspy`` imports in ~10 ms where ``scipy.optimize`` (whose ``linprog`` wraps the same solver)
 takes ~0.4 s, which a CLI that plans one small scenario cannot afford. The bindings are
-imported on the first solve; each thread keeps one solver instance.
+imported on the first solve; each thread keeps one solver instance, which runs in that
+thread alone (HiGHS's ``threads`` option 1).
 """
 
 from __future__ import annotations
@@ -50,6 +51,9 @@ def _solver() -> Any:
                     os.close(null)
                 _BANNER_SHOWN = True
         h.setOptionValue("output_flag", False)
+        # the simplex of these programs is serial: no worker threads (HiGHS would start its
+        # pool on the first run, ~5 ms of CPU waiting in it per process, and no faster solve)
+        h.setOptionValue("threads", 1)
         _LOCAL.highs = h
     return h
 

@@ -159,3 +159,25 @@ def test_planning_the_paper_imports_only_what_it_uses(tmp_path: Path) -> None:
     names = _imported_modules(["plan", "paper", "--quiet", "--out", str(out)], tmp_path)
     assert out.is_file() and "urtraj.sidecar" in names
     assert not names & (set(NOT_FOR_THE_PAPER) - {"urtraj.sidecar"})
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="threads counted in /proc (Linux)")
+def test_planning_runs_in_one_thread_and_keeps_the_users_blas_setting(tmp_path: Path) -> None:
+    """No OpenBLAS pool (urtraj.cli.ENVIRONMENT_DEFAULTS) and no HiGHS workers (planner.lp):
+    planning the paper leaves the process with its one thread; a thread count the user set
+    for OpenBLAS is kept."""
+    code = ("import os\nfrom urtraj.cli import main\ncode = main(['plan', 'paper', '--quiet'])\n"
+            "threads = len(os.listdir('/proc/self/task'))\n"
+            "print(code, threads, os.environ['OPENBLAS_NUM_THREADS'])")  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    env["PYTHONPATH"] = str(ROOT)
+
+    def run() -> list[str]:
+        return subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=60,
+                              check=True).stdout.split()  # fmt: skip
+
+    assert run() == ["0", "1", "1"]
+    env["OPENBLAS_NUM_THREADS"] = "2"
+    out = run()
+    assert out[0] == "0" and out[2] == "2", out

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Collection, Sequence
 
@@ -86,8 +87,19 @@ def _error(exc: Exception) -> None:
     print(f"urtraj: error: {message}", file=sys.stderr)
 
 
+#: Environment defaults of a process whose numpy is not loaded yet (a value the user set
+#: stays): OpenBLAS starts a thread pool when numpy loads, and its idle workers spin for
+#: ~30 ms of CPU per process; the planner's linear algebra is on stacks of 6 x 6 matrices and
+#: banded systems, which OpenBLAS does not split across threads, so one thread loses nothing
+#: (and the processes of ``urtraj plan --jobs N`` do not oversubscribe the cores).
+ENVIRONMENT_DEFAULTS: dict[str, str] = {"OPENBLAS_NUM_THREADS": "1"}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``urtraj`` console script; returns the exit code."""
+    if "numpy" not in sys.modules:  # else too late, and the caller's process is left alone
+        for name, value in ENVIRONMENT_DEFAULTS.items():
+            os.environ.setdefault(name, value)
     args_list = list(sys.argv[1:] if argv is None else argv)
     if args_list[:1] == ["mock"]:
         from mocks.cli import main as mock_main
