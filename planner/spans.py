@@ -171,7 +171,7 @@ def _single_samples(samples: PathSamples, lo: int, hi: int, shared: bool) -> Pat
         control_points=ctrl,
         knots=knots,
         valid=samples.valid[path],
-        reason=tuple(samples.reason[i] for i in path),
+        reason=tuple(map(samples.reason.__getitem__, path.tolist())),
         pose_ddd=None if samples.pose_ddd is None else one(samples.pose_ddd),
         q_ddd=None if samples.q_ddd is None else one(samples.q_ddd),
     )
