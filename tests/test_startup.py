@@ -8,6 +8,7 @@ not what one test module happened to import before.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -181,3 +182,27 @@ def test_planning_runs_in_one_thread_and_keeps_the_users_blas_setting(tmp_path: 
     env["OPENBLAS_NUM_THREADS"] = "2"
     out = run()
     assert out[0] == "0" and out[2] == "2", out
+
+
+def test_the_entry_point_freezes_what_is_left_and_in_process_calls_do_not(tmp_path: Path) -> None:
+    """``main()`` as the process's entry point leaves its objects to the OS (gc.freeze) after
+    the command has written and closed its files; ``main([...])`` called by a program (as
+    these tests do) leaves the caller's collector alone."""
+    import gc
+
+    from urtraj.cli import main
+
+    before = gc.get_freeze_count()
+    assert main(["plan", "paper", "--quiet", "--summary", str(tmp_path / "in.json")]) == 0
+    assert gc.get_freeze_count() == before
+    out = tmp_path / "paper.csv"
+    code = ("import gc, sys\nfrom urtraj.cli import main\n"
+            f"sys.argv = ['urtraj', 'plan', 'paper', '--quiet', '--out', {str(out)!r}]\n"
+            "code = main()\nprint(code, gc.get_freeze_count() > 0)")  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=60, check=True)  # fmt: skip
+    assert proc.stdout.split() == ["0", "True"], proc.stdout + proc.stderr
+    rows = out.read_text().splitlines()
+    assert len(rows) == 1 + 974  # the header and every control period of T = 7.784 s
+    assert json.loads((tmp_path / "paper.meta.json").read_text())

@@ -19,6 +19,7 @@ is a bug and keeps its traceback.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import os
 import sys
@@ -96,11 +97,26 @@ ENVIRONMENT_DEFAULTS: dict[str, str] = {"OPENBLAS_NUM_THREADS": "1"}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``urtraj`` console script; returns the exit code."""
+    """Entry point of the ``urtraj`` console script; returns the exit code.
+
+    Without ``argv`` (the console script, ``python -m urtraj.cli``) the process ends when it
+    returns: the objects left are then frozen (:func:`gc.freeze`), so that the interpreter's
+    collections while it shuts down do not traverse the ~25,000 objects of numpy's and the
+    planner's modules, whose memory the OS takes back anyway (20-30 ms of a 0.2 s plan). Every
+    file a command writes is written and closed before it returns; atexit handlers and
+    finalizers of objects that are not in reference cycles still run.
+    """
     if "numpy" not in sys.modules:  # else too late, and the caller's process is left alone
         for name, value in ENVIRONMENT_DEFAULTS.items():
             os.environ.setdefault(name, value)
-    args_list = list(sys.argv[1:] if argv is None else argv)
+    code = _main(list(sys.argv[1:] if argv is None else argv))
+    if argv is None:
+        gc.freeze()
+    return code
+
+
+def _main(args_list: list[str]) -> int:
+    """:func:`main` on the command line ``args_list``."""
     if args_list[:1] == ["mock"]:
         from mocks.cli import main as mock_main
 
