@@ -142,7 +142,8 @@ class Evaluator:
         ]  # fmt: skip
 
     def samples_per_path(self, n_intervals: int) -> int:
-        """Samples of one path of ``n_intervals`` intervals (``per_span`` per knot span)."""
+        """Samples of one path of ``n_intervals`` intervals (``per_span`` per knot span, as
+        :meth:`_samples` groups them)."""
         return (n_intervals * (self.problem.extra_knots + 1) + 2) * self.per_span + 1
 
     def span_interval(self, ratios: FloatArray) -> NDArray[np.int_]:
