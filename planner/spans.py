@@ -47,6 +47,11 @@ class SpanRatios:
     rows: tuple[tuple[str, FloatArray, NDArray[np.int_]], ...]
     valid: NDArray[np.bool_]
 
+    def select(self, paths: NDArray[np.int_]) -> SpanRatios:
+        """The rows of the paths ``paths`` (k,) of the batch, in that order."""
+        rows = tuple((name, v[paths], span) for name, v, span in self.rows)
+        return SpanRatios(rows, self.valid[paths])
+
     def maxima(self) -> dict[str, FloatArray]:
         """Constraint -> (batch, axes): the largest ratio over the rows (the whole path)."""
         out: dict[str, FloatArray] = {}
@@ -166,7 +171,7 @@ def _single_samples(samples: PathSamples, lo: int, hi: int, shared: bool) -> Pat
         control_points=ctrl,
         knots=knots,
         valid=samples.valid[path],
-        reason=tuple(samples.reason[i] for i in path),
+        reason=tuple(map(samples.reason.__getitem__, path.tolist())),
         pose_ddd=None if samples.pose_ddd is None else one(samples.pose_ddd),
         q_ddd=None if samples.q_ddd is None else one(samples.q_ddd),
     )

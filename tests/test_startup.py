@@ -8,6 +8,7 @@ not what one test module happened to import before.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -137,3 +138,71 @@ def test_plan_imports_no_scipy_nor_numpy_ma(tmp_path: Path, optimizer: str) -> N
     assert "numpy.ma" not in names, sorted(n for n in names if n.startswith("numpy"))
     if optimizer == "ga":
         assert "highspy" not in names
+
+
+#: planner and urtraj modules that planning the paper exactly into a summary never uses: the
+#: collision world, the smooth optimizer, calibrations, batches, figures and the sidecar
+#: (written with --out only); each is imported where it is used
+NOT_FOR_THE_PAPER = ("planner.collision", "planner.geometry", "planner.distance",
+                     "planner.link_capsules", "planner.world_parse", "planner.stl",
+                     "planner.avoid", "planner.smooth", "planner.smooth_terms",
+                     "planner.calibration", "urtraj.batch", "urtraj.batch_pool",
+                     "urtraj.batch_dask", "urtraj.figures", "urtraj.sidecar")  # fmt: skip
+
+
+def test_planning_the_paper_imports_only_what_it_uses(tmp_path: Path) -> None:
+    summary = tmp_path / "paper.summary.json"
+    names = _imported_modules(["plan", "paper", "--quiet", "--summary", str(summary)], tmp_path)
+    assert summary.is_file() and "planner.plan" in names and "highspy" in names
+    assert not names & set(NOT_FOR_THE_PAPER), sorted(names & set(NOT_FOR_THE_PAPER))
+    # with --out the sidecar is written, still without the calibration module
+    out = tmp_path / "paper.csv"
+    names = _imported_modules(["plan", "paper", "--quiet", "--out", str(out)], tmp_path)
+    assert out.is_file() and "urtraj.sidecar" in names
+    assert not names & (set(NOT_FOR_THE_PAPER) - {"urtraj.sidecar"})
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="threads counted in /proc (Linux)")
+def test_planning_runs_in_one_thread_and_keeps_the_users_blas_setting(tmp_path: Path) -> None:
+    """No OpenBLAS pool (urtraj.cli.ENVIRONMENT_DEFAULTS) and no HiGHS workers (planner.lp):
+    planning the paper leaves the process with its one thread; a thread count the user set
+    for OpenBLAS is kept."""
+    code = ("import os\nfrom urtraj.cli import main\ncode = main(['plan', 'paper', '--quiet'])\n"
+            "threads = len(os.listdir('/proc/self/task'))\n"
+            "print(code, threads, os.environ['OPENBLAS_NUM_THREADS'])")  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    env["PYTHONPATH"] = str(ROOT)
+
+    def run() -> list[str]:
+        return subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=60,
+                              check=True).stdout.split()  # fmt: skip
+
+    assert run() == ["0", "1", "1"]
+    env["OPENBLAS_NUM_THREADS"] = "2"
+    out = run()
+    assert out[0] == "0" and out[2] == "2", out
+
+
+def test_the_entry_point_freezes_what_is_left_and_in_process_calls_do_not(tmp_path: Path) -> None:
+    """``main()`` as the process's entry point leaves its objects to the OS (gc.freeze) after
+    the command has written and closed its files; ``main([...])`` called by a program (as
+    these tests do) leaves the caller's collector alone."""
+    import gc
+
+    from urtraj.cli import main
+
+    before = gc.get_freeze_count()
+    assert main(["plan", "paper", "--quiet", "--summary", str(tmp_path / "in.json")]) == 0
+    assert gc.get_freeze_count() == before
+    out = tmp_path / "paper.csv"
+    code = ("import gc, sys\nfrom urtraj.cli import main\n"
+            f"sys.argv = ['urtraj', 'plan', 'paper', '--quiet', '--out', {str(out)!r}]\n"
+            "code = main()\nprint(code, gc.get_freeze_count() > 0)")  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=60, check=True)  # fmt: skip
+    assert proc.stdout.split() == ["0", "True"], proc.stdout + proc.stderr
+    rows = out.read_text().splitlines()
+    assert len(rows) == 1 + 974  # the header and every control period of T = 7.784 s
+    assert json.loads((tmp_path / "paper.meta.json").read_text())

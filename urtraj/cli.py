@@ -19,7 +19,9 @@ is a bug and keeps its traceback.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
+import os
 import sys
 from collections.abc import Collection, Sequence
 
@@ -86,9 +88,35 @@ def _error(exc: Exception) -> None:
     print(f"urtraj: error: {message}", file=sys.stderr)
 
 
+#: Environment defaults of a process whose numpy is not loaded yet (a value the user set
+#: stays): OpenBLAS starts a thread pool when numpy loads, and its idle workers spin for
+#: ~30 ms of CPU per process; the planner's linear algebra is on stacks of 6 x 6 matrices and
+#: banded systems, which OpenBLAS does not split across threads, so one thread loses nothing
+#: (and the processes of ``urtraj plan --jobs N`` do not oversubscribe the cores).
+ENVIRONMENT_DEFAULTS: dict[str, str] = {"OPENBLAS_NUM_THREADS": "1"}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``urtraj`` console script; returns the exit code."""
-    args_list = list(sys.argv[1:] if argv is None else argv)
+    """Entry point of the ``urtraj`` console script; returns the exit code.
+
+    Without ``argv`` (the console script, ``python -m urtraj.cli``) the process ends when it
+    returns: the objects left are then frozen (:func:`gc.freeze`), so that the interpreter's
+    collections while it shuts down do not traverse the ~25,000 objects of numpy's and the
+    planner's modules, whose memory the OS takes back anyway (20-30 ms of a 0.2 s plan). Every
+    file a command writes is written and closed before it returns; atexit handlers and
+    finalizers of objects that are not in reference cycles still run.
+    """
+    if "numpy" not in sys.modules:  # else too late, and the caller's process is left alone
+        for name, value in ENVIRONMENT_DEFAULTS.items():
+            os.environ.setdefault(name, value)
+    code = _main(list(sys.argv[1:] if argv is None else argv))
+    if argv is None:
+        gc.freeze()
+    return code
+
+
+def _main(args_list: list[str]) -> int:
+    """:func:`main` on the command line ``args_list``."""
     if args_list[:1] == ["mock"]:
         from mocks.cli import main as mock_main
 
