@@ -23,7 +23,7 @@ raises a protective stop and the target stays where it was.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from enum import IntEnum
 from typing import Any, Protocol
 
@@ -45,7 +45,14 @@ from planner.robot import RobotModel
 from planner.so3 import matrix_to_rotvec, pose_rotvec_to_matrix
 
 from .errors import ProgramRuntimeError
-from .fast_kinematics import flange_and_elbow, track_ik
+from .fast_kinematics import (
+    Frame,
+    frame_and_elbow,
+    frame_of_matrix,
+    matrix_of_frame,
+    rotvec_of_frame,
+    track_ik,
+)
 from .motion import ServoTarget, Stop
 from .output_defaults import GRAVITY_M_S2, idle_outputs, zero_of
 from .safety import MotionSafety
@@ -99,7 +106,10 @@ _DIGITAL_OUTPUT_FIELDS = tuple(
 """RTDE input mask and level fields of the digital outputs, with each bank's bit offset."""
 
 NEAR_PI_TRACE = -1.0 + 1e-6
-"""Below this rotation-matrix trace (angle within ~1e-3 rad of pi) use the planner's log."""
+"""Below this rotation-matrix trace the rotation is within ~1e-3 rad of a half turn, where the
+rotation vector's sign is a convention (the planner's, :func:`arm_frame`)."""
+ZERO3 = (0.0, 0.0, 0.0)
+ZERO6 = (0.0,) * 6
 
 
 def arm_pose(
@@ -108,25 +118,32 @@ def arm_pose(
     """Flange (or TCP) transform (4, 4), UR pose ``[x, y, z, rx, ry, rz]`` (m, rad) (6,), and
     the RTDE ``elbow_position`` (origin of DH frame 2, on the elbow joint's axis; base, m) (3,).
 
-    The planner's forward kinematics (its DH chain in floats, :mod:`mocks.fast_kinematics`),
-    one frame chain for all three, times ``tcp_in_flange``
-    (4, 4) when given (the TCP set by ``setTcp``); the rotation vector from pinocchio's
-    ``log3`` (~1 us) except near pi, where the planner's own logarithm
-    (:func:`planner.so3.matrix_to_rotvec`, scalar) picks the sign of the ambiguous half turn
-    from the same matrix: the pose equals :func:`planner.kinematics.tcp_pose_rotvec` within
-    1e-12, with its sign, also at the tool-down poses UR arms mostly work in
-    (``tests/test_mock_fast_kinematics.py``). The planner's vectorized chain is not used per
-    tick: for one joint vector it costs ~100 us, a twentieth of the 2 ms tick.
+    :func:`arm_frame` (the planner's DH chain and its logarithm, in floats) as arrays, times
+    ``tcp_in_flange`` (4, 4) when given (the TCP set by ``setTcp``).
     """
-    transform, elbow = flange_and_elbow(robot, np.asarray(q, dtype=float).tolist())
-    if tcp_in_flange is not None:
-        transform = transform @ tcp_in_flange
-    rot = transform[:3, :3]
-    if rot[0, 0] + rot[1, 1] + rot[2, 2] > NEAR_PI_TRACE:
-        rotvec = np.asarray(pin.log3(rot))
-    else:  # a rotation by ~pi: r and -r are one rotation; the planner's convention picks one
-        rotvec = matrix_to_rotvec(rot)
-    return transform, np.concatenate([transform[:3, 3], rotvec]), elbow
+    tcp = None if tcp_in_flange is None else frame_of_matrix(tcp_in_flange)
+    frame, pose, elbow = arm_frame(robot, np.asarray(q, dtype=float).tolist(), tcp)
+    return matrix_of_frame(frame), np.array(pose), np.array(elbow)
+
+
+def arm_frame(
+    robot: RobotModel, q_rad: Sequence[float], tcp: Frame | None = None
+) -> tuple[Frame, tuple[float, ...], tuple[float, float, float]]:
+    """:func:`arm_pose` in floats: the flange (or TCP) :data:`~mocks.fast_kinematics.Frame`,
+    the UR pose (6 floats: m, rad) and the elbow position (3 floats, m) of joints ``q_rad``
+    (6 floats, rad), ``tcp`` the TCP set by ``setTcp`` (None: the flange).
+
+    The planner's forward kinematics (its DH chain in floats,
+    :func:`mocks.fast_kinematics.frame_and_elbow`) and the planner's own logarithm in floats
+    (:func:`mocks.fast_kinematics.rotvec_of_frame`, bit for bit
+    :func:`planner.so3.matrix_to_rotvec`), which also picks the planner's sign of the
+    ambiguous half turn at the tool-down poses UR arms mostly work in: the pose equals
+    :func:`planner.kinematics.tcp_pose_rotvec` within 1e-12, with its sign
+    (``tests/test_mock_fast_kinematics.py``). No numpy per tick: the planner's vectorized
+    chain costs ~100 us for one joint vector, a twentieth of the 2 ms tick.
+    """
+    frame, elbow = frame_and_elbow(robot, q_rad, tcp)
+    return frame, (frame[9], frame[10], frame[11], *rotvec_of_frame(frame)), elbow
 
 
 def flange_pose(
@@ -144,7 +161,14 @@ takes the logarithm in floats; larger turns (a TCP change between two ticks) use
 
 
 def twist_between(t_prev: FloatArray, t_next: FloatArray, dt_s: float) -> FloatArray:
-    """Mean twist ``[v; w]`` (m/s, rad/s, base frame), (6,), moving ``t_prev`` to ``t_next``.
+    """Mean twist ``[v; w]`` (m/s, rad/s, base frame), (6,), moving ``t_prev`` to ``t_next``
+    (4, 4): :func:`twist_of_frames` as an array."""
+    return np.array(twist_of_frames(frame_of_matrix(t_prev), frame_of_matrix(t_next), dt_s))
+
+
+def twist_of_frames(prev: Frame, next_: Frame, dt_s: float) -> tuple[float, ...]:
+    """Mean twist ``[v; w]`` (6 floats: m/s, rad/s, base frame) moving frame ``prev`` to
+    ``next_`` in ``dt_s`` s.
 
     ``w = R_prev log(R_prev^T R_next) / dt``. One tick turns the tool by far less than
     0.3 rad, so the relative rotation and its logarithm (``theta / (2 sin theta)`` times its
@@ -152,17 +176,18 @@ def twist_between(t_prev: FloatArray, t_next: FloatArray, dt_s: float) -> FloatA
     dozen numpy calls; equal to pinocchio's ``log3`` within 1e-12 rad per tick
     (``tests/test_mock_fast_kinematics.py``).
     """
-    (a00, a01, a02, ax), (a10, a11, a12, ay), (a20, a21, a22, az), _ = t_prev.tolist()
-    (b00, b01, b02, bx), (b10, b11, b12, by), (b20, b21, b22, bz), _ = t_next.tolist()
+    a00, a01, a02, a10, a11, a12, a20, a21, a22, ax, ay, az = prev
+    b00, b01, b02, b10, b11, b12, b20, b21, b22, bx, by, bz = next_
     # M = R_prev^T R_next
     m00 = a00 * b00 + a10 * b10 + a20 * b20
     m11 = a01 * b01 + a11 * b11 + a21 * b21
     m22 = a02 * b02 + a12 * b12 + a22 * b22
     trace = m00 + m11 + m22
     if trace < SMALL_TURN_TRACE:
-        r_prev = t_prev[:3, :3]
-        w = r_prev @ np.asarray(pin.log3(r_prev.T @ t_next[:3, :3])) / dt_s
-        return np.array([(bx - ax) / dt_s, (by - ay) / dt_s, (bz - az) / dt_s, *w.tolist()])
+        r_prev = matrix_of_frame(prev)[:3, :3]
+        r_next = matrix_of_frame(next_)[:3, :3]
+        w = r_prev @ np.asarray(pin.log3(r_prev.T @ r_next)) / dt_s
+        return ((bx - ax) / dt_s, (by - ay) / dt_s, (bz - az) / dt_s, *w.tolist())
     m01, m02 = a00 * b01 + a10 * b11 + a20 * b21, a00 * b02 + a10 * b12 + a20 * b22
     m10, m12 = a01 * b00 + a11 * b10 + a21 * b20, a01 * b02 + a11 * b12 + a21 * b22
     m20, m21 = a02 * b00 + a12 * b10 + a22 * b20, a02 * b01 + a12 * b11 + a22 * b21
@@ -171,9 +196,9 @@ def twist_between(t_prev: FloatArray, t_next: FloatArray, dt_s: float) -> FloatA
     k = 0.5 * (1.0 + theta * theta / 6.0) if theta < 1e-6 else theta / (2.0 * math.sin(theta))
     k /= dt_s
     lx, ly, lz = k * vx, k * vy, k * vz  # the turn in the previous tool frame, rad/s
-    return np.array([(bx - ax) / dt_s, (by - ay) / dt_s, (bz - az) / dt_s,
-                     a00 * lx + a01 * ly + a02 * lz, a10 * lx + a11 * ly + a12 * lz,
-                     a20 * lx + a21 * ly + a22 * lz])  # fmt: skip
+    return ((bx - ax) / dt_s, (by - ay) / dt_s, (bz - az) / dt_s,
+            a00 * lx + a01 * ly + a02 * lz, a10 * lx + a11 * ly + a12 * lz,
+            a20 * lx + a21 * ly + a22 * lz)  # fmt: skip
 
 
 class Motion(Protocol):
@@ -211,6 +236,8 @@ class Controller:
         self.tcp_offset: FloatArray = np.zeros(6)
         """Active TCP in the flange frame, ``[x, y, z, rx, ry, rz]`` (m, rad), (6,)."""
         self._tcp_in_flange: FloatArray = np.eye(4)
+        self._tcp_frame: Frame | None = None
+        """:attr:`_tcp_in_flange` in floats, None while it is the identity (the flange)."""
         self.still_ticks = 0
         """Consecutive ticks ending with ``target_qd == 0`` (is_steady)."""
         self.target_q: FloatArray = np.array(HOME_Q_RAD)
@@ -218,14 +245,19 @@ class Controller:
         self.target_qdd: FloatArray = np.zeros(6)
         self.actual_q: FloatArray = self.target_q.copy()
         self.actual_qd: FloatArray = np.zeros(6)
-        self._target_flange, self.target_tcp_pose, self.target_elbow = arm_pose(
-            self.robot, self.target_q
-        )
-        self._actual_rotation: FloatArray = self._target_flange[:3, :3]
+        self._target_frame, pose, self.target_elbow = arm_frame(self.robot, HOME_Q_RAD)
+        """The target TCP frame (floats) and elbow position (3 floats, m)."""
+        self.target_tcp_pose: FloatArray = np.array(pose)
+        self._actual_frame: Frame = self._target_frame
+        """The last tick's target frame (the actual frame: one tick late)."""
         self.target_tcp_speed: FloatArray = np.zeros(6)
         self.tcp_pose: FloatArray = self.target_tcp_pose
         self.tcp_speed: FloatArray = self.target_tcp_speed
-        self.target_elbow_speed: FloatArray = np.zeros(3)
+        self.target_elbow_speed: tuple[float, float, float] = ZERO3
+        self._published: tuple[Any, ...] = (None,) * 8
+        """The target arrays published by the last tick and their tuples in :attr:`values`:
+        ``(target_q, tuple, target_qd, tuple, target_tcp_pose, tuple, target_tcp_speed,
+        tuple)``; a tick's actual fields are these very arrays, so their tuples are reused."""
         self.motion: Motion | None = None
         self.safety = MotionSafety(self.robot)
         self.world: CollisionModel | None = None
@@ -522,10 +554,10 @@ class Controller:
         """``set_tcp(pose)``: the TCP (6,) (m, rad, flange frame) of every later pose."""
         self.tcp_offset = np.array(tcp_in_flange, dtype=float)
         self._tcp_in_flange = pose_rotvec_to_matrix(self.tcp_offset)
+        self._tcp_frame = frame_of_matrix(self._tcp_in_flange) if self.tcp_offset.any() else None
         self.values["tcp_offset"] = tuple(self.tcp_offset.tolist())
-        self._target_flange, self.target_tcp_pose = flange_pose(
-            self.robot, self.target_q, self._tcp_in_flange
-        )
+        self._target_frame, pose, _ = arm_frame(self.robot, self.target_q.tolist(), self._tcp_frame)
+        self.target_tcp_pose = np.array(pose)
 
     def tcp_pose_at(self, q_rad: FloatArray) -> FloatArray:
         """Pose (6,) of the active TCP at joints ``q_rad`` (6,), m and rad."""
@@ -593,10 +625,11 @@ class Controller:
         self.actual_q = self.target_q.copy()
         self.target_qd = np.zeros(6)
         self.actual_qd = np.zeros(6)
-        self._target_flange, self.target_tcp_pose, self.target_elbow = arm_pose(
-            self.robot, self.target_q
+        self._target_frame, pose, self.target_elbow = arm_frame(
+            self.robot, self.target_q.tolist(), self._tcp_frame
         )
-        self._actual_rotation = self._target_flange[:3, :3]
+        self.target_tcp_pose = np.array(pose)
+        self._actual_frame = self._target_frame
         self.tcp_pose = self.target_tcp_pose
         self._publish()
 
@@ -609,39 +642,57 @@ class Controller:
     def _publish(self) -> None:
         """Refresh the kinematic and status fields of :attr:`values`."""
         v = self.values
+        dt_s = self.dt_s
+        pub_q, pub_q_t, pub_qd, pub_qd_t, pub_pose, pub_pose_t, pub_speed, pub_speed_t = (
+            self._published
+        )
         # actual = target one tick later, so the actual TCP pose is last tick's target pose
         self.tcp_pose, self.tcp_speed = self.target_tcp_pose, self.target_tcp_speed
         elbow, elbow_speed = self.target_elbow, self.target_elbow_speed  # actual: one tick late
         if self.target_q is not self.actual_q:  # the target moved this tick
-            previous = self._target_flange
-            self._target_flange, self.target_tcp_pose, self.target_elbow = arm_pose(
-                self.robot, self.target_q, self._tcp_in_flange
-            )
-            self.target_tcp_speed = twist_between(previous, self._target_flange, self.dt_s)
-            self.target_elbow_speed = (self.target_elbow - elbow) / self.dt_s
+            q_t = tuple(self.target_q.tolist())
+            previous = self._target_frame
+            self._target_frame, pose_t, target_elbow = arm_frame(self.robot, q_t, self._tcp_frame)
+            speed_t = twist_of_frames(previous, self._target_frame, dt_s)
+            self.target_tcp_pose, self.target_tcp_speed = np.array(pose_t), np.array(speed_t)
+            self.target_elbow = target_elbow
+            self.target_elbow_speed = ((target_elbow[0] - elbow[0]) / dt_s,
+                                       (target_elbow[1] - elbow[1]) / dt_s,
+                                       (target_elbow[2] - elbow[2]) / dt_s)  # fmt: skip
         else:
-            self.target_tcp_speed = np.zeros(6)
-            self.target_elbow_speed = np.zeros(3)
+            q_t = pub_q_t if self.target_q is pub_q else tuple(self.target_q.tolist())
+            pose = self.target_tcp_pose
+            pose_t = pub_pose_t if pose is pub_pose else tuple(pose.tolist())
+            self.target_tcp_speed, speed_t = np.zeros(6), ZERO6
+            self.target_elbow_speed = ZERO3
         # the tool accelerometer at rest measures the specific force: +g (up) in the tool frame
         # (the flange's orientation of the actual pose; motion accelerations are not modelled)
-        v["actual_tool_accelerometer"] = tuple(
-            (self._actual_rotation.T[:, 2] * GRAVITY_M_S2).tolist()
-        )
-        self._actual_rotation = self._target_flange[:3, :3]
-        v["elbow_position"] = tuple(elbow.tolist())
-        v["elbow_velocity"] = tuple(elbow_speed.tolist())
-        v["timestamp"] = self.tick_count * self.dt_s
+        actual = self._actual_frame
+        v["actual_tool_accelerometer"] = (actual[6] * GRAVITY_M_S2, actual[7] * GRAVITY_M_S2,
+                                          actual[8] * GRAVITY_M_S2)  # fmt: skip
+        self._actual_frame = self._target_frame
+        v["elbow_position"] = elbow
+        v["elbow_velocity"] = elbow_speed
+        v["timestamp"] = self.tick_count * dt_s
         v[MOCK_SERVO_HOLDS_FIELD] = self.stream_holds
         v[MOCK_SERVO_OVERWRITTEN_FIELD] = self.overwritten
-        v["actual_q"] = tuple(self.actual_q.tolist())
-        v["actual_qd"] = tuple(self.actual_qd.tolist())
-        v["target_q"] = tuple(self.target_q.tolist())
-        v["target_qd"] = tuple(self.target_qd.tolist())
+        # the actual fields are the arrays the last tick published as targets: same tuples
+        qd_t = tuple(self.target_qd.tolist())
+        v["actual_q"] = pub_q_t if self.actual_q is pub_q else tuple(self.actual_q.tolist())
+        v["actual_qd"] = pub_qd_t if self.actual_qd is pub_qd else tuple(self.actual_qd.tolist())
+        v["target_q"] = q_t
+        v["target_qd"] = qd_t
         v["target_qdd"] = tuple(self.target_qdd.tolist())
-        v["actual_TCP_pose"] = tuple(self.tcp_pose.tolist())
-        v["target_TCP_pose"] = tuple(self.target_tcp_pose.tolist())
-        v["actual_TCP_speed"] = tuple(self.tcp_speed.tolist())
-        v["target_TCP_speed"] = tuple(self.target_tcp_speed.tolist())
+        v["actual_TCP_pose"] = (
+            pub_pose_t if self.tcp_pose is pub_pose else tuple(self.tcp_pose.tolist())
+        )
+        v["target_TCP_pose"] = pose_t
+        v["actual_TCP_speed"] = (
+            pub_speed_t if self.tcp_speed is pub_speed else tuple(self.tcp_speed.tolist())
+        )
+        v["target_TCP_speed"] = speed_t
+        self._published = (self.target_q, q_t, self.target_qd, qd_t, self.target_tcp_pose,
+                           pose_t, self.target_tcp_speed, speed_t)  # fmt: skip
         v["robot_mode"] = int(self.robot_mode)
         v["safety_mode"] = int(self.safety_mode)
         v["safety_status"] = int(self.safety_mode)

@@ -40,9 +40,60 @@ def _params(robot: RobotModel) -> _Params:
     return params
 
 
-def flange_and_elbow(robot: RobotModel, q_rad: Sequence[float]) -> tuple[FloatArray, FloatArray]:
-    """Frame 6 (4, 4) in the base frame (the flange, times the model's TCP if it has one, as
-    ``frame_chain(robot, q)[6]``) and the origin of frame 2 (3,), m, for joints ``q_rad`` (6,)."""
+Frame = tuple[float, float, float, float, float, float, float, float, float, float, float, float]
+"""A rigid transform in floats: ``(r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz)``,
+the rotation row by row, then the translation (m)."""
+IDENTITY_FRAME: Frame = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+_TCP_FRAMES: dict[int, tuple[RobotModel, Frame]] = {}
+
+
+def frame_of_matrix(matrix: FloatArray) -> Frame:
+    """The :data:`Frame` of a homogeneous transform (4, 4)."""
+    (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz) = matrix[:3].tolist()
+    return (r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz)
+
+
+def matrix_of_frame(frame: Frame) -> FloatArray:
+    """The homogeneous transform (4, 4) of a :data:`Frame`."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = frame
+    return np.array([[r00, r01, r02, px], [r10, r11, r12, py], [r20, r21, r22, pz],
+                     [0.0, 0.0, 0.0, 1.0]])  # fmt: skip
+
+
+def compose(a: Frame, b: Frame) -> Frame:
+    """``a @ b`` of two :data:`Frame` s (the rotation's and translation's dot products in
+    index order, as a matrix product)."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22, ax, ay, az = a
+    b00, b01, b02, b10, b11, b12, b20, b21, b22, bx, by, bz = b
+    return (
+        a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21,
+        a00 * b02 + a01 * b12 + a02 * b22,
+        a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21,
+        a10 * b02 + a11 * b12 + a12 * b22,
+        a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21,
+        a20 * b02 + a21 * b12 + a22 * b22,
+        a00 * bx + a01 * by + a02 * bz + ax, a10 * bx + a11 * by + a12 * bz + ay,
+        a20 * bx + a21 * by + a22 * bz + az,
+    )  # fmt: skip
+
+
+def _model_tcp_frame(robot: RobotModel) -> Frame:
+    """The model's own TCP (``robot.tcp_in_flange``) as a :data:`Frame`, cached per model."""
+    known = _TCP_FRAMES.get(id(robot))
+    if known is not None and known[0] is robot:
+        return known[1]
+    frame = frame_of_matrix(robot.tcp_in_flange)
+    _TCP_FRAMES[id(robot)] = (robot, frame)
+    return frame
+
+
+def frame_and_elbow(
+    robot: RobotModel, q_rad: Sequence[float], tcp: Frame | None = None
+) -> tuple[Frame, tuple[float, float, float]]:
+    """Frame 6 in the base frame (the flange, times the model's TCP if it has one, as
+    ``frame_chain(robot, q)[6]``), times ``tcp`` when given (the TCP set by ``setTcp``), and
+    the origin of frame 2 (m), for joints ``q_rad`` (6 floats, rad): all in floats, no numpy
+    (the mock's per-tick forward kinematics)."""
     r00 = r11 = r22 = 1.0
     r01 = r02 = r10 = r12 = r20 = r21 = 0.0
     px = py = pz = 0.0
@@ -62,11 +113,49 @@ def flange_and_elbow(robot: RobotModel, q_rad: Sequence[float]) -> tuple[FloatAr
         )  # fmt: skip
         if i == 1:
             elbow = (px, py, pz)
-    flange = np.array([[r00, r01, r02, px], [r10, r11, r12, py], [r20, r21, r22, pz],
-                       [0.0, 0.0, 0.0, 1.0]])  # fmt: skip
+    frame: Frame = (r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz)
     if robot.has_tcp:
-        flange = flange @ robot.tcp_in_flange
-    return flange, np.array(elbow)
+        frame = compose(frame, _model_tcp_frame(robot))
+    if tcp is not None:
+        frame = compose(frame, tcp)
+    return frame, elbow
+
+
+def flange_and_elbow(robot: RobotModel, q_rad: Sequence[float]) -> tuple[FloatArray, FloatArray]:
+    """Frame 6 (4, 4) in the base frame (the flange, times the model's TCP if it has one, as
+    ``frame_chain(robot, q)[6]``) and the origin of frame 2 (3,), m, for joints ``q_rad`` (6,):
+    :func:`frame_and_elbow` as arrays."""
+    frame, elbow = frame_and_elbow(robot, q_rad)
+    return matrix_of_frame(frame), np.array(elbow)
+
+
+def rotvec_of_frame(frame: Frame) -> tuple[float, float, float]:
+    """The rotation vector (rad) of a :data:`Frame`'s rotation: the planner's logarithm
+    (:func:`planner.so3.matrix_to_rotvec` of one matrix, its scalar path) with the same
+    operations in floats, so bit for bit its result (tested), near 0 and near a half turn
+    (the sign the planner's convention picks) included."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = frame[:9]
+    vx, vy, vz = m21 - m12, m02 - m20, m10 - m01
+    cos_t = min(1.0, max(-1.0, (m00 + m11 + m22 - 1.0) / 2.0))
+    theta = math.atan2(0.5 * math.sqrt(vx * vx + vy * vy + vz * vz), cos_t)
+    if theta < 1e-6:
+        k = 0.5 * (1.0 + theta * theta / 6.0)
+        return (k * vx, k * vy, k * vz)
+    if theta <= math.pi - 1e-3:
+        k = theta / (2.0 * math.sin(theta))
+        return (k * vx, k * vy, k * vz)
+    # near pi: n n^T from the symmetric part, the largest diagonal's row, the sign from the
+    # antisymmetric part (the planner's construction)
+    c = math.cos(theta)
+    rows = ((m00, m01, m02), (m10, m11, m12), (m20, m21, m22))
+    diag = [(rows[i][i] - c) / (1.0 - c) for i in range(3)]
+    row = max(range(3), key=lambda i: diag[i])  # first of equal maxima, as np.argmax
+    n = [diag[row] if j == row else 0.5 * (rows[row][j] + rows[j][row]) / (1.0 - c)
+         for j in range(3)]  # fmt: skip
+    norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    sign = -1.0 if n[0] * vx + n[1] * vy + n[2] * vz < 0.0 else 1.0
+    k = sign * theta / norm
+    return (k * n[0], k * n[1], k * n[2])
 
 
 TRACK_TOLERANCE = 1e-12

@@ -172,8 +172,15 @@ class MockJournal:
     ) -> None:  # fmt: skip
         """A setpoint exactly as received (``values``: rad, or m/rad for poses)."""
         self.counts[name] = self.counts.get(name, 0) + 1
-        self._record(self.recorder.record_command, name, values, arrival_ns, source=source,
-                     extra=extra)  # fmt: skip
+        if self.failure is not None or self._closed:
+            return
+        try:  # _record, inline (a servo stream records one command every tick)
+            self.recorder.record_command(name, values, arrival_ns, source=source, extra=extra)
+        except RecordingWriteError as exc:
+            self.recording_failed(exc)
+        except RecordingClosedError:
+            if not self._closed:
+                raise
 
     def event(self, kind: str, text: str) -> None:
         """Something a user should be able to find in the recording (and the log)."""
@@ -193,10 +200,17 @@ class MockJournal:
         self._ticks += 1
         if self._ticks % self._state_every:
             return
-        self._record(
-            self.recorder.record_state, log_time_ns, actual_q=actual_q, target_q=target_q,
-            target_qd=target_qd, tcp_pose_rotvec=tcp_pose_rotvec,
-        )  # fmt: skip
+        if self.failure is not None or self._closed:
+            return
+        try:  # _record, inline (once a tick)
+            self.recorder.record_state(log_time_ns, actual_q=actual_q, target_q=target_q,
+                                       target_qd=target_qd,
+                                       tcp_pose_rotvec=tcp_pose_rotvec)  # fmt: skip
+        except RecordingWriteError as exc:
+            self.recording_failed(exc)
+        except RecordingClosedError:
+            if not self._closed:
+                raise
 
     def close(self) -> None:
         """Finalize the recording (nothing more is recorded afterwards)."""

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 from drivers.wire.errors import RtdeProtocolError
 from drivers.wire.rtde_fields import (
@@ -213,6 +214,10 @@ class RtdeServerConnection:
         self.started = False
         self._next_output_id = 1
         self._output_phase = 0.0
+        self._output_packer: tuple[Recipe, int | None, Callable[[Mapping[str, Any]], bytes]] | None
+        self._output_packer = None
+        """The output recipe's compiled frame packer (:meth:`DataPackage.packer`), with the
+        recipe and id it was made for."""
 
     def receive_data(self, data: bytes, arrival_ns: int) -> list[Event]:
         """Consume bytes from the socket; return the replies and events they cause, in order."""
@@ -369,4 +374,11 @@ class RtdeServerConnection:
             raise RtdeProtocolError("no output recipe has been set up on this connection")
         recipe = self.output_recipe
         recipe_id = None if self.protocol_version == 1 else recipe.recipe_id
-        return DataPackage(recipe_id, recipe.pack_values(values)).pack()
+        packer = self._output_packer
+        if packer is None or packer[0] is not recipe or packer[1] != recipe_id:
+            packer = self._output_packer = (
+                recipe,
+                recipe_id,
+                DataPackage.packer(recipe, recipe_id),
+            )
+        return packer[2](values)

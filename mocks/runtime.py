@@ -156,7 +156,7 @@ class MockRuntime:
     def on_rtde_input(self, values: Mapping[str, object], arrival_ns: int) -> None:
         """A validated input package from any RTDE connection."""
         script = self.script
-        if script is None or f"input_int_register_{script.off}" not in values:
+        if script is None or script.command_register not in values:
             self._journal_input(values, arrival_ns)
         deliver_input(self.controller, script, values, arrival_ns)
 

@@ -109,6 +109,8 @@ class UrRtdeControlScript:
         self.realtime = parse_realtime_commands(source)
         self.off = parse_register_offset(source)
         self._cmd_name = f"input_int_register_{self.off}"
+        self.command_register = self._cmd_name
+        """The input register that carries the command code (``input_int_register_0`` or 24)."""
         self._double_names = [f"input_double_register_{self.off + i}" for i in range(11)]
         self._executing = False
         self._waiting: object | None = None
@@ -141,16 +143,16 @@ class UrRtdeControlScript:
             if cmd not in (0, 99):
                 self.sink.event("command", name)
             return True
-        regs = [values.get(n) for n in self._double_names]
-        if any(r is None for r in regs[:6]):
+        regs = list(map(values.get, self._double_names))
+        if None in regs[:6]:
             return True
-        setpoint = tuple(float(r) for r in regs[:6])  # type: ignore[arg-type]
+        setpoint = tuple(map(float, regs[:6]))  # type: ignore[arg-type]
         extra: dict[str, object] = {"setpoint": SETPOINT_KIND[cmd]}
         for key, r in zip(PARAMETER_NAMES.get(cmd, ()), regs[6:], strict=False):
             if r is not None:
                 extra[key] = float(r)  # type: ignore[arg-type]
         self.sink.command(name, setpoint, arrival_ns, extra)
-        finite = all(math.isfinite(x) for x in setpoint)
+        finite = all(map(math.isfinite, setpoint))
         servo_time_s = float(extra.get("t", self.c.dt_s))  # type: ignore[arg-type]
         servo = cmd in (SERVO_J, SERVO_L)
         if servo and finite and not (math.isfinite(servo_time_s) and servo_time_s > 0):

@@ -134,6 +134,71 @@ def _json_string(text: str) -> str:
     return encoded
 
 
+_EXTRA_TEMPLATES: dict[tuple[tuple[str, ...], tuple[type, ...]], str | None] = {}
+"""``%`` templates of a command's extra JSON fields by their keys and value types (None: not
+templatable, :func:`json.dumps` encodes them); the mock records the same few layouts."""
+MAX_EXTRA_TEMPLATES = 256
+"""Most layouts kept in :data:`_EXTRA_TEMPLATES`."""
+_TEMPLATE_CODES: dict[type, str] = {float: "%r", int: "%d", str: "%s"}
+"""What a value of each type becomes in a template (a ``str`` enters as its JSON text)."""
+
+
+def _extra_template(keys: tuple[str, ...], types: tuple[type, ...]) -> str | None:
+    """``,"key":%r,...`` for extra fields with these keys and exact value types, or None
+    when they are not all strings keys with float, int or str values, or redefine a base
+    field (then :func:`json.dumps` encodes, or refuses, them)."""
+    template: str | None = None
+    if (
+        all(type(k) is str for k in keys)
+        and all(t in _TEMPLATE_CODES for t in types)
+        and not COMMAND_FIELDS.intersection(keys)
+    ):
+        template = "".join(f",{json.dumps(k)}:{_TEMPLATE_CODES[t]}"
+                           for k, t in zip(keys, types, strict=True))  # fmt: skip
+    if len(_EXTRA_TEMPLATES) < MAX_EXTRA_TEMPLATES:
+        _EXTRA_TEMPLATES[(keys, types)] = template
+    return template
+
+
+def _extra_fields(extra: Mapping[str, Any], last: list[Any] | None = None) -> str:
+    """The JSON text of a command's ``extra`` fields after the base ones (``,"t":0.002,...``),
+    exactly what ``json.dumps(dict(extra), allow_nan=False, separators=(",", ":"))`` writes
+    between its braces: from a cached template when every value is a finite float, an int
+    or a string (floats with ``repr``, as ``json.dumps`` does; tested byte for byte), else
+    from ``json.dumps`` itself. ValueError as :meth:`McapRecorder.record_command` documents.
+
+    ``last``: ``[(keys, types, values), text]`` of the previous call, reused when the same
+    keys hold the same values of the same types (a servo stream's parameters do not change)
+    and none is zero (``0.0 == -0.0``, whose texts differ); updated."""
+    keys, values = tuple(extra), tuple(extra.values())
+    types = tuple(map(type, values))
+    if last is not None:
+        known = (keys, types, values)
+        if known == last[0] and 0.0 not in values:
+            text: str = last[1]
+            return text
+        text = _extra_fields(extra)
+        last[0], last[1] = known, text
+        return text
+    layout = (keys, types)
+    template = _EXTRA_TEMPLATES[layout] if layout in _EXTRA_TEMPLATES else _extra_template(*layout)
+    if template is not None and all(map(math.isfinite, [v for v in values if type(v) is float])):
+        if str in types:
+            values = tuple(_json_string(v) if type(v) is str else v for v in values)
+        return template % values
+    clash = COMMAND_FIELDS.intersection(extra)
+    if clash:
+        raise ValueError(f"extra must not redefine {sorted(clash)}")
+    try:
+        text = json.dumps(dict(extra), allow_nan=False, separators=_SEPARATORS)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"extra is not JSON-serializable: {exc}") from exc
+    return "," + text[1:-1] if len(text) > 2 else ""
+
+
+_MAX_TIME_NS = 2**64
+
+
 DEFERRED_BATCH_RECORDS = 32
 """Setpoints and states held unencoded before they are encoded in one go (16 ticks of a
 500 Hz stream): encoding a batch runs with warm caches, where one state every 2 ms, between
@@ -342,6 +407,11 @@ class McapRecorder:
         :data:`DEFERRED_BATCH_RECORDS`)."""
         self._message_count = 0
         self._last_q_text: tuple[tuple[float, ...], str] = ((), "")
+        self._last_command_text: tuple[tuple[float, ...], str] = ((), "")
+        """The joints and their text of the last encoded command (a servo setpoint is the
+        next state's target_q: the same floats, the same text)."""
+        self._last_extra: list[Any] = [None, ""]
+        """The last command's extra fields and their text (see :func:`_extra_fields`)."""
         self._last_pose_text: tuple[tuple[float, ...], str, str] = ((), "", "")
         self._last_flush_ns = time.monotonic_ns()
         self._on_failure = on_failure
@@ -386,6 +456,14 @@ class McapRecorder:
         check_time_ns("wall-clock time", wall)
         return wall
 
+    def _wall_ns(self, monotonic_ns: int) -> int:
+        """:meth:`wall_ns`, its checks decided inline for a plain int (every per-tick record)."""
+        if type(monotonic_ns) is int and 0 <= monotonic_ns:
+            wall = monotonic_ns + self.wall_offset_ns
+            if 0 <= wall < _MAX_TIME_NS and monotonic_ns < _MAX_TIME_NS:
+                return wall
+        return self.wall_ns(monotonic_ns)
+
     def stamp(self, monotonic_ns: int) -> dict[str, int]:
         """The ``foxglove.Time`` (wall clock) of monotonic time ``monotonic_ns`` (ns)."""
         return timestamp_from_ns(self.wall_ns(monotonic_ns))
@@ -424,20 +502,11 @@ class McapRecorder:
             raise ValueError(f"command must be a non-empty string, got {command!r}")
         if not isinstance(source, str):
             raise ValueError(f"source must be a string, got {source!r}")
-        log_time_ns = self.wall_ns(arrival_ns)
+        log_time_ns = self._wall_ns(arrival_ns)
         q = tuple(map(float, q_rad))
         if len(q) != 6:
             raise ValueError(f"q_rad must hold 6 values, got {len(q)}")
-        fields = ""
-        if extra:
-            clash = COMMAND_FIELDS.intersection(extra)
-            if clash:
-                raise ValueError(f"extra must not redefine {sorted(clash)}")
-            try:
-                text = json.dumps(dict(extra), allow_nan=False, separators=_SEPARATORS)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"extra is not JSON-serializable: {exc}") from exc
-            fields = "," + text[1:-1] if len(text) > 2 else ""
+        fields = _extra_fields(extra, self._last_extra) if extra else ""
         self._defer(("c", log_time_ns, command, q, arrival_ns, source, fields), 1)
 
     def _encode_command_locked(
@@ -447,6 +516,7 @@ class McapRecorder:
         """Encode and add a setpoint :meth:`record_command` accepted."""
         if all(map(math.isfinite, q)):
             joints = _SIX_CSV % q
+            self._last_command_text = (q, joints)
         else:
             joints = ",".join(json.dumps(encode_joint_value(v)) for v in q)
         sec, nsec = divmod(log_time_ns, 1_000_000_000)
@@ -470,11 +540,17 @@ class McapRecorder:
         (``foxglove.PoseInFrame`` in frame ``base``) and ``/tf`` (``base`` -> ``tool0``), at
         ``monotonic_ns`` (ns).
         """
-        pose = _finite_floats("tcp_pose_rotvec", tcp_pose_rotvec)
-        q_actual = _finite_floats("actual_q", actual_q)
-        q_target = _finite_floats("target_q", target_q)
-        qd_target = _finite_floats("target_qd", target_qd)
-        log_time_ns = self.wall_ns(monotonic_ns)
+        pose, q_actual = tuple(map(float, tcp_pose_rotvec)), tuple(map(float, actual_q))
+        q_target, qd_target = tuple(map(float, target_q)), tuple(map(float, target_qd))
+        if not (
+            len(pose) == len(q_actual) == len(q_target) == len(qd_target) == 6
+            and all(map(math.isfinite, pose + q_actual + q_target + qd_target))
+        ):  # which one, and why
+            _finite_floats("tcp_pose_rotvec", pose)
+            _finite_floats("actual_q", q_actual)
+            _finite_floats("target_q", q_target)
+            _finite_floats("target_qd", qd_target)
+        log_time_ns = self._wall_ns(monotonic_ns)
         self._defer(("s", log_time_ns, monotonic_ns, q_actual, q_target, qd_target, pose), 3)
 
     def _encode_state_locked(
@@ -489,12 +565,17 @@ class McapRecorder:
         actual_text = (
             last_text if q_actual == last_q and 0.0 not in q_actual else _SIX_CSV % q_actual
         )
-        target_text = (
-            actual_text if q_target == q_actual and 0.0 not in q_target else _SIX_CSV % q_target
-        )
+        if 0.0 in q_target:
+            target_text = _SIX_CSV % q_target
+        elif q_target == q_actual:
+            target_text = actual_text
+        elif q_target == self._last_command_text[0]:  # the setpoint adopted by this tick
+            target_text = self._last_command_text[1]
+        else:
+            target_text = _SIX_CSV % q_target
         self._last_q_text = (q_target, target_text)
         joints = _JOINT_STATE_JSON % (sec, nsec, actual_text, target_text, *qd_target,
-                                            monotonic_ns)  # fmt: skip
+                                      monotonic_ns)  # fmt: skip
         last_pose, position, orientation = self._last_pose_text
         if pose != last_pose or 0.0 in pose:  # a robot at rest reuses its pose's text
             position = _XYZ % pose[:3]
@@ -512,7 +593,9 @@ class McapRecorder:
         """Accept a validated setpoint or state (``messages`` MCAP messages) for encoding in
         the next batch (:data:`DEFERRED_BATCH_RECORDS`); encode and flush when due."""
         with self._lock:
-            self._enter()
+            if self._failure is not None or self._closed or self._closing:
+                self._enter()  # raises
+            self._busy += 1  # _enter and _leave, inline (twice a tick)
             try:
                 deferred = self._deferred
                 deferred.append(item)
@@ -522,7 +605,9 @@ class McapRecorder:
                 elif len(deferred) >= DEFERRED_BATCH_RECORDS:
                     self._encode_deferred_locked()
             finally:
-                self._leave()
+                self._busy -= 1
+                if self._close_requested and not self._busy:
+                    self._close_locked()
 
     def _encode_deferred_locked(self) -> None:
         """Encode and add the deferred setpoints and states, in the order they were made."""
@@ -684,7 +769,11 @@ class McapRecorder:
         sequences = self._sequences
         batch = []
         for topic, schema_name, data in messages:
-            channel_id = self._channel_locked(topic, schema_name, None)
+            known = self._channels.get(topic)
+            channel_id = (
+                known[0] if known is not None and known[1] == schema_name
+                else self._channel_locked(topic, schema_name, None)
+            )  # fmt: skip
             sequence = sequences.get(channel_id, 0)
             sequences[channel_id] = sequence + 1
             batch.append((channel_id, sequence, data))

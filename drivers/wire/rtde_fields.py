@@ -229,6 +229,24 @@ class Recipe:
         packed: bytes = self.__dict__["_pack"](values)
         return packed
 
+    def framed_packer(
+        self, header_format: str, header: tuple[int, ...]
+    ) -> Callable[[Mapping[str, Any]], bytes]:
+        """A compiled packer of whole messages: ``header`` (packed with ``struct`` format
+        ``header_format``, big-endian, e.g. an RTDE frame's size, type and recipe id) followed
+        by :meth:`pack_values`, in one ``struct.Struct.pack`` call: ``packer(values)`` is
+        ``struct.pack(">" + header_format, *header) + self.pack_values(values)``, the same
+        bytes and exceptions (tested for every field type). Cached per header."""
+        cache: dict[tuple[str, tuple[int, ...]], Callable[[Mapping[str, Any]], bytes]]
+        cache = self.__dict__.setdefault("_framed", {})
+        packer = cache.get((header_format, header))
+        if packer is None:
+            whole = struct.Struct(">" + header_format + self.struct_format)
+            counts = tuple(t.count for t in self.types)
+            packer = _compile_codec(whole, self.names, counts, header)[0]
+            cache[(header_format, header)] = packer
+        return packer
+
     def unpack_values(self, payload: bytes) -> dict[str, object]:
         """Decode packed values into ``{name: value}`` (vectors as tuples).
 
@@ -239,16 +257,21 @@ class Recipe:
 
 
 def _compile_codec(
-    packer: struct.Struct, names: tuple[str, ...], counts: tuple[int, ...]
+    packer: struct.Struct,
+    names: tuple[str, ...],
+    counts: tuple[int, ...],
+    header: tuple[int, ...] = (),
 ) -> tuple[Callable[[Mapping[str, Any]], bytes], Callable[[bytes], dict[str, object]]]:
     """A recipe's packer and unpacker, compiled once: one generated function each that reads
     every name straight into ``packer.pack(...)`` (vectors star-expanded) and builds the
     decoded dict in one expression. Same results and exceptions as a loop over the names
     (``KeyError``, ``TypeError``, ``struct.error``), without its per-package Python loop: the
     mock packs one output package per client every 2 ms. The names enter the generated code as
-    indexes into a tuple, never as source text."""
-    args = ", ".join(f"values[_n[{i}]]" if c == 1 else f"*values[_n[{i}]]"
-                     for i, c in enumerate(counts))  # fmt: skip
+    indexes into a tuple, never as source text. ``header``: integers packed before the values
+    (the unpacker is then meaningless: :meth:`Recipe.framed_packer` uses the packer only)."""
+    args = ", ".join([*(f"_h[{i}]" for i in range(len(header))),
+                      *(f"values[_n[{i}]]" if c == 1 else f"*values[_n[{i}]]"
+                        for i, c in enumerate(counts))])  # fmt: skip
     items, pos = [], 0
     for i, c in enumerate(counts):
         items.append(f"_n[{i}]: f[{pos}]" if c == 1 else f"_n[{i}]: f[{pos}:{pos + c}]")
@@ -257,7 +280,8 @@ def _compile_codec(
         f"def pack(values):\n    return _pack({args})\n"
         f"def unpack(payload):\n    f = _unpack(payload)\n    return {{{', '.join(items)}}}\n"
     )
-    namespace: dict[str, Any] = {"_pack": packer.pack, "_unpack": packer.unpack, "_n": names}
+    namespace: dict[str, Any] = {"_pack": packer.pack, "_unpack": packer.unpack, "_n": names,
+                                 "_h": header}  # fmt: skip
     exec(compile(source, "<rtde recipe codec>", "exec"), namespace)  # noqa: S102
     return namespace["pack"], namespace["unpack"]
 

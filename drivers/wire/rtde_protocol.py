@@ -19,11 +19,15 @@ a connection's negotiated version with :func:`client_decoders` / :func:`server_d
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import TYPE_CHECKING, Any
 
 from drivers.wire.errors import RtdeProtocolError
+
+if TYPE_CHECKING:
+    from drivers.wire.rtde_fields import Recipe
 
 HEADER = struct.Struct(">HB")
 HEADER_SIZE_BYTES = HEADER.size
@@ -361,6 +365,24 @@ class DataPackage:
         if self.recipe_id is None:
             return frame(MessageType.DATA_PACKAGE, self.values)
         return frame(MessageType.DATA_PACKAGE, bytes([self.recipe_id]) + self.values)
+
+    @staticmethod
+    def packer(recipe: Recipe, recipe_id: int | None) -> Callable[[Mapping[str, Any]], bytes]:
+        """The compiled packer of ``recipe``'s whole ``U`` frames: ``packer(values)`` is
+        ``DataPackage(recipe_id, recipe.pack_values(values)).pack()`` in one ``struct`` call
+        (:meth:`~drivers.wire.rtde_fields.Recipe.framed_packer`; the controller sends one per
+        client every control tick). ``recipe_id`` None: protocol 1 (no id byte). Raises
+        :class:`RtdeProtocolError` when the frame would exceed 65535 bytes."""
+        if recipe_id is not None:
+            _u8(recipe_id, "recipe id")
+        size = HEADER_SIZE_BYTES + (recipe_id is not None) + recipe.size_bytes
+        if size > MAX_MESSAGE_SIZE_BYTES:
+            raise RtdeProtocolError(
+                f"RTDE message of {size} bytes exceeds {MAX_MESSAGE_SIZE_BYTES}"
+            )
+        if recipe_id is None:
+            return recipe.framed_packer("HB", (size, int(MessageType.DATA_PACKAGE)))
+        return recipe.framed_packer("HBB", (size, int(MessageType.DATA_PACKAGE), recipe_id))
 
     @classmethod
     def unpack(cls, payload: bytes) -> DataPackage:
