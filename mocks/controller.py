@@ -274,6 +274,8 @@ class Controller:
         self.watchdog: tuple[str, float, str] | None = None
         self.servo_fresh = False
         """A servo setpoint was adopted since the last tick."""
+        self._checked_setpoint: FloatArray | None = None
+        """The last servo setpoint the safety check accepted (the very array adopted)."""
         self.servo_ticks = 0
         """Ticks of the current servo stream so far."""
         self.holds = 0
@@ -502,6 +504,7 @@ class Controller:
         if violation is not None:
             self.protective_stop(f"Invalid setpoints: {violation.describe()}")
             return False
+        self._checked_setpoint = q
         self._adopt_servo(q, self.now_ns if arrival_ns is None else arrival_ns)
         return True
 
@@ -589,13 +592,16 @@ class Controller:
                 self.stop_program(f"runtime error: {exc}", decelerate=False)
                 self.motion = None
                 q_new = q_prev
+            # a servo setpoint adopted as it arrived passed the check then (check_target
+            # would compare it with that setpoint and pass it again): only the cell is left
+            checked = q_new is self._checked_setpoint and isinstance(self.motion, ServoTarget)
             if self.motion is None:
                 pass
-            elif not np.isfinite(q_new).all():
+            elif not checked and not np.isfinite(q_new).all():
                 self.protective_stop("non-finite joint target")
                 q_new = q_prev
             else:  # the one safety check every new target passes, whatever its source
-                violation = self.safety.check_target(
+                violation = None if checked else self.safety.check_target(
                     q_new, q_prev, qd_prev, self.dt_s,
                     servoing=isinstance(self.motion, ServoTarget),
                 )  # fmt: skip

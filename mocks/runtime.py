@@ -8,9 +8,16 @@ to 1 ms late); a tick that is late runs as soon as possible and the schedule cat
 controller time never drifts from the wall clock. An RTDE input package that arrives first is
 read and handled by the same thread (:meth:`mocks.servers.RtdeProtocol.read_ready`), and after
 each tick it writes every started RTDE connection's due data package straight to its socket
-(:class:`mocks.servers.DirectSender`): a streaming mock wakes one thread once a tick and once
-per input package; the event loop accepts and closes connections and serves the dashboard,
-the script ports and Modbus.
+(:class:`mocks.servers.DirectSender`); the event loop accepts and closes connections and
+serves the dashboard, the script ports and Modbus.
+
+A streaming control client (started, with input recipes) is not waited on: where the kernel
+reports receive times (Linux ``SO_TIMESTAMPNS``), the tick thread reads what it sent once per
+tick, just before the tick, and each package's arrival time is the kernel's receive time
+(:attr:`mocks.servers.RtdeProtocol.reads_at_ticks`). The controller takes its inputs once per
+tick, so a package is applied by the same tick either way; its recorded arrival is when it
+reached the socket, without the tick thread's wake-up latency; and a 500 Hz servo stream costs
+one wake-up a tick instead of two.
 
 One lock (:attr:`MockRuntime.lock`) serializes the tick thread and the event loop's callbacks,
 so a tick sees every input package either entirely or not at all, as before.
@@ -111,8 +118,12 @@ class MockRuntime:
         self.lock = threading.RLock()
         """Serializes the tick thread and the event loop's callbacks (see the module doc)."""
         self._readers: dict[int, RtdeProtocol] = {}
-        """RTDE connections the tick thread reads, by descriptor (replaced whole, never
-        changed in place, so the tick thread can wait on a snapshot without the lock)."""
+        """RTDE connections the tick thread waits on and reads when they have data, by
+        descriptor (replaced whole, never changed in place, so the tick thread can wait on a
+        snapshot without the lock)."""
+        self._tick_readers: tuple[RtdeProtocol, ...] = ()
+        """RTDE connections the tick thread reads once per tick, just before it
+        (:attr:`mocks.servers.RtdeProtocol.reads_at_ticks`: streaming control clients)."""
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
@@ -121,6 +132,8 @@ class MockRuntime:
         self._next_connection_id = 1
         self._servers: list[asyncio.base_events.Server] = []
         self._host, self._ports = "127.0.0.1", Ports()
+        self._script_roles = (self._ports.script, roles_of_ports(self._ports.script))
+        """The script ports and their roles (:func:`roles_of_ports`), looked up every tick."""
         self._loop: asyncio.AbstractEventLoop | None = None
         self._input_budget = 2 * INPUT_EVENTS_PER_S
         self._input_budget_ns = time.monotonic_ns()
@@ -255,8 +268,10 @@ class MockRuntime:
         return True
 
     def rtde_readers_changed(self) -> None:
-        """Refresh the tick thread's set of RTDE sockets and wake it (under :attr:`lock`)."""
-        self._readers = {c.read_fd: c for c in self.rtde_connections if c.read_fd >= 0}
+        """Refresh the tick thread's sets of RTDE sockets and wake it (under :attr:`lock`)."""
+        reading = [c for c in self.rtde_connections if c.read_fd >= 0]
+        self._readers = {c.read_fd: c for c in reading if not c.reads_at_ticks}
+        self._tick_readers = tuple(c for c in reading if c.reads_at_ticks)
         self._wake_tick_thread()
 
     def _wake_tick_thread(self) -> None:
@@ -290,11 +305,13 @@ class MockRuntime:
         state_due = out.state_due(controller_time_ns)  # the 10 Hz clock runs without clients
         if not self.script_connections:
             return
-        roles = roles_of_ports(self._ports.script)
+        roles = self._script_roles
+        if roles[0] != self._ports.script:  # restarted on other ports (tests)
+            roles = self._script_roles = (self._ports.script, roles_of_ports(self._ports.script))
         state = realtime = b""
         writes: list[tuple[ScriptProtocol, bytes]] = []
         for conn in list(self.script_connections):
-            role = roles.get(conn.port)
+            role = roles[1].get(conn.port)
             if role == "realtime" and out.realtime_layout is not None and conn.accepts_state():
                 realtime = realtime or out.realtime_packet()
                 writes.append((conn, realtime))
@@ -401,6 +418,8 @@ class MockRuntime:
                     missed = (now - deadline) // period_ns
                     self.journal.event("tick_overrun", f"skipped {missed} control ticks")
                     deadline += missed * period_ns
+                for conn in self._tick_readers:  # what streamed in since the last tick
+                    conn.read_ready(now)
                 self._tick_once(deadline, period_ns)
             deadline += period_ns
 

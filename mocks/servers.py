@@ -15,6 +15,8 @@ from __future__ import annotations
 import asyncio
 import os
 import socket
+import struct
+import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -217,6 +219,36 @@ class DirectSender:
 
 READ_CHUNK_BYTES = 65536
 """Most bytes read from an RTDE socket at once."""
+SO_TIMESTAMPNS = 35
+"""Linux ``SO_TIMESTAMPNS`` (= ``SCM_TIMESTAMPNS``; the ``socket`` module does not export it):
+each read reports when the kernel received its last byte, ``struct timespec`` in
+``CLOCK_REALTIME``."""
+_TIMESPEC = struct.Struct("@qq")
+_ANCILLARY_BYTES = socket.CMSG_SPACE(_TIMESPEC.size)
+
+
+def kernel_stamps_supported() -> bool:
+    """Whether this system reports kernel receive times with :data:`SO_TIMESTAMPNS`: Linux on
+    an architecture whose socket option numbers are the generic ones (x86, ARM, RISC-V...)."""
+    import platform
+
+    machine = platform.machine().lower()
+    generic = not machine.startswith(("alpha", "parisc", "sparc", "mips", "hppa"))
+    return sys.platform.startswith("linux") and generic
+
+
+def kernel_arrival_ns(ancillary: list[tuple[int, int, bytes]]) -> int | None:
+    """The kernel receive time of a read, on the monotonic clock (ns), from its ancillary
+    data, or None when it carries none. The kernel stamps ``CLOCK_REALTIME``; the offset to
+    the monotonic clock is taken now (both clocks run at the same, NTP-slewed, rate; a clock
+    step between arrival and read would shift one stamp, which is clamped to now)."""
+    for level, kind, data in ancillary:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
+            sec, nsec = _TIMESPEC.unpack_from(data)
+            now_ns = time.monotonic_ns()
+            stamp_ns = sec * 1_000_000_000 + nsec - (time.time_ns() - now_ns)
+            return stamp_ns if stamp_ns <= now_ns else now_ns
+    return None
 
 
 class RtdeProtocol(DirectSender, asyncio.Protocol):
@@ -224,10 +256,12 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
 
     Its bytes are read by the tick thread, not the event loop: the connection pauses the
     transport's reading and hands a duplicate of the socket's descriptor (:attr:`read_fd`) to
-    the runtime, whose tick thread waits on every RTDE socket until the next tick's deadline
+    the runtime, whose tick thread waits on the RTDE sockets until the next tick's deadline
     and calls :meth:`read_ready` when one has data, with the time it woke as the arrival
-    time. An input package therefore costs one wake-up of one thread, with no event-loop
-    turn and no hand-over between threads. End of stream and errors go back to the event loop,
+    time (or the kernel's receive time, :attr:`kernel_stamps`). An input package therefore
+    costs one wake-up of one thread, with no event-loop turn and no hand-over between
+    threads; a streaming control client's packages cost none (:attr:`reads_at_ticks`: read
+    once per tick, just before it). End of stream and errors go back to the event loop,
     which closes the transport (:meth:`connection_lost` then releases the descriptor).
     """
 
@@ -242,6 +276,10 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
         self.peer = ""
         self.read_fd = -1
         """The tick thread's descriptor of this socket (a duplicate), -1 when not reading."""
+        self._read_sock: socket.socket | None = None
+        self.kernel_stamps = False
+        """Reads carry the kernel's receive time (:data:`SO_TIMESTAMPNS`): the arrival time of
+        an input package is when it reached the socket, not when the tick thread read it."""
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         with self.runtime.lock:
@@ -266,29 +304,55 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
         sock = transport.get_extra_info("socket")
         if sock is not None:  # the tick thread reads from now on (see the class doc)
             transport.pause_reading()  # type: ignore[attr-defined]
-            self.read_fd = os.dup(sock.fileno())
+            reader = socket.socket(fileno=os.dup(sock.fileno()))
+            reader.setblocking(False)
+            if kernel_stamps_supported():
+                try:
+                    reader.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+                    self.kernel_stamps = True
+                except OSError:
+                    self.kernel_stamps = False
+            self._read_sock = reader
+            self.read_fd = reader.fileno()
             self.runtime.rtde_readers_changed()
 
     def _stop_reading(self) -> None:
         """Release the tick thread's descriptor (under the runtime lock)."""
         if self.read_fd >= 0:
-            os.close(self.read_fd)
+            if self._read_sock is not None:
+                self._read_sock.close()
+                self._read_sock = None
             self.read_fd = -1
             self.runtime.rtde_readers_changed()
 
+    @property
+    def reads_at_ticks(self) -> bool:
+        """Whether the tick thread reads this connection once per tick, just before the tick,
+        instead of waking for each of its packages: a started connection with input recipes
+        (a control client streaming setpoints) whose reads carry kernel receive times. Its
+        packages are applied before the same tick as when read at once (the controller takes
+        inputs once per tick), and their arrival times are the kernel's."""
+        return self.kernel_stamps and self.conn.started and bool(self.conn.input_recipes)
+
     def read_ready(self, arrival_ns: int) -> None:
-        """The socket has data (the tick thread, under the runtime lock): read and handle it;
-        at the end of the stream or an error, stop reading and let the event loop close."""
-        if self.read_fd < 0:
+        """The socket has data, or it is the tick (the tick thread, under the runtime lock):
+        read and handle what is there; at the end of the stream or an error, stop reading and
+        let the event loop close. The packages' arrival time is the kernel's receive time when
+        the read carries one (:attr:`kernel_stamps`), else ``arrival_ns`` (monotonic ns, when
+        the tick thread woke)."""
+        reader = self._read_sock
+        if self.read_fd < 0 or reader is None:
             return
         data: bytes | None
         try:
-            data = os.read(self.read_fd, READ_CHUNK_BYTES)
+            data, ancillary, _, _ = reader.recvmsg(READ_CHUNK_BYTES, _ANCILLARY_BYTES)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
             data = None
         if data:
+            if self.kernel_stamps:
+                arrival_ns = kernel_arrival_ns(ancillary) or arrival_ns
             self._data_received(data, arrival_ns)
             return
         self._stop_reading()
@@ -327,8 +391,11 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
                     "rtde_start" if event.started else "rtde_pause",
                     f"rtde #{self.conn.connection_id}",
                 )
+                self.runtime.rtde_readers_changed()  # reads_at_ticks may have changed
             elif isinstance(event, RecipeConfigured):
                 rid = event.recipe.recipe_id if event.recipe else "refused"
+                if event.direction == "input":
+                    self.runtime.rtde_readers_changed()  # reads_at_ticks may have changed
                 names = ",".join(event.names)
                 if len(names) > 200:
                     names = f"{names[:200]}... ({len(event.names)} names)"

@@ -263,3 +263,44 @@ def test_framed_packer_raises_as_the_generic_path() -> None:
         DataPackage.packer(huge, 1)
     with pytest.raises(ValueError, match="uint8"):  # as DataPackage(256, ...)
         DataPackage.packer(recipe, 256)
+
+
+class _AlwaysChecked(Controller):
+    """The controller without the adopted-setpoint shortcut: every tick's target is checked."""
+
+    def tick(self, now_ns: int) -> None:
+        self._checked_setpoint = None
+        super().tick(now_ns)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_adopted_setpoint_shortcut_changes_no_tick(seed: int) -> None:
+    """Random servo streams (late and doubled setpoints, jumps the check refuses, steps of a
+    program's own stream, pauses and restarts): the same targets, events and protective stops
+    with and without skipping the re-check of a setpoint checked on arrival."""
+    spec = CONTROLLERS["e-series"]
+    runs = []
+    for cls in (Controller, _AlwaysChecked):
+        rng = np.random.default_rng(seed)
+        journal = MockJournal(NullRecorder())
+        c = cls(spec, journal, spec.default_robot)
+        c.start_program("test", lambda: True)
+        q = np.array(HOME_Q_RAD)
+        trace = []
+        now = 0
+        for _tick in range(300):
+            now += round(c.dt_s * 1e9)
+            for _ in range(int(rng.choice([0, 1, 1, 1, 2]))):
+                jump = 0.05 if rng.random() < 0.02 else 1e-4
+                q = q + rng.normal(0, jump, 6)
+                c.servo(q, c.dt_s, tolerate_undone_steps=bool(rng.random() < 0.5),
+                        arrival_ns=now - 500)  # fmt: skip
+            if c.protective_stopped and rng.random() < 0.1:
+                c.unlock_protective_stop()
+                c.resume_program()
+                q = c.target_q.copy()
+            c.tick(now)
+            trace.append((c.target_q.tolist(), c.target_qd.tolist(), c.protective_stopped))
+        runs.append((trace, dict(journal.counts)))
+    assert runs[0] == runs[1]
+    assert runs[0][1].get("event:protective_stop", 0) >= 1  # the check refused some

@@ -1,0 +1,144 @@
+"""Input packages of a streaming control client are read once per tick, with the kernel's
+receive time as their arrival (:attr:`mocks.servers.RtdeProtocol.reads_at_ticks`).
+
+An in-process :class:`mocks.runtime.MockRuntime` on ephemeral loopback ports and a raw RTDE
+client (plain sockets: no ur_rtde, no GIL held): after ``S``, the client's connection leaves
+the tick thread's wait set; a package sent while the tick thread is held up (the runtime lock
+taken for a while) is handled only after the hold, yet its arrival time is when it was sent.
+Without kernel stamps (the fallback), the connection stays in the wait set and the arrival is
+when the tick thread woke for it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import threading
+import time
+from collections.abc import Mapping
+
+import pytest
+
+from drivers.wire.rtde_fields import INPUT_FIELDS, Recipe
+from drivers.wire.rtde_protocol import (
+    DataPackage,
+    EmptyRequest,
+    FrameDecoder,
+    MessageType,
+    RequestProtocolVersion,
+    SetupInputs,
+    SetupOutputs,
+)
+from mocks import servers
+from mocks.recording import MockJournal, NullRecorder
+from mocks.runtime import MockRuntime, Ports
+from mocks.servers import kernel_arrival_ns
+from planner.controllers import CONTROLLERS
+from tests.mockproc import TIMEOUT_UNIT_S
+
+HOLD_S = 0.08
+"""How long the test holds the tick thread up after sending a package, s (40 ticks: below
+the catch-up bound, no tick is skipped)."""
+INPUT_NAMES = ("input_int_register_40", "input_double_register_40")
+
+
+def test_kernel_arrival_is_the_receive_time_not_the_read_time() -> None:
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    with server, socket.create_connection(server.getsockname()) as client:
+        ours, _ = server.accept()
+        with ours:
+            ours.setsockopt(socket.SOL_SOCKET, servers.SO_TIMESTAMPNS, 1)
+            sent_ns = time.monotonic_ns()
+            client.sendall(b"x" * 96)
+            time.sleep(HOLD_S)
+            data, ancillary, _, _ = ours.recvmsg(4096, socket.CMSG_SPACE(16))
+            read_ns = time.monotonic_ns()
+    arrival = kernel_arrival_ns(ancillary)
+    assert data == b"x" * 96 and arrival is not None
+    assert sent_ns <= arrival + 1_000_000  # clock offsets taken ~1 us apart
+    assert read_ns - arrival >= 0.9 * HOLD_S * 1e9
+    assert kernel_arrival_ns([]) is None
+
+
+def _replies(sock: socket.socket, decoder: FrameDecoder, n: int) -> list[int]:
+    types: list[int] = []
+    sock.settimeout(TIMEOUT_UNIT_S)
+    while len(types) < n:
+        types.extend(f.message_type for f in decoder.feed(sock.recv(65536)))
+    return types
+
+
+def _stream_one_package(kernel: bool, monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
+    """Connect, set up, start, send one package while the tick thread is held; times (ns)."""
+    if not kernel:
+        monkeypatch.setattr(servers, "kernel_stamps_supported", lambda: False)
+    spec = CONTROLLERS["e-series"]
+    runtime = MockRuntime(spec, MockJournal(NullRecorder()))
+    arrived: list[tuple[Mapping[str, object], int, int]] = []
+    handled = threading.Event()
+
+    def on_rtde_input(values: Mapping[str, object], arrival_ns: int) -> None:
+        arrived.append((values, arrival_ns, time.monotonic_ns()))
+        handled.set()
+
+    runtime.on_rtde_input = on_rtde_input  # type: ignore[method-assign]
+    times: dict[str, int] = {}
+
+    def client(port: int) -> None:
+        with socket.create_connection(("127.0.0.1", port), timeout=TIMEOUT_UNIT_S) as sock:
+            decoder = FrameDecoder()
+            sock.sendall(RequestProtocolVersion(2).pack())
+            sock.sendall(SetupOutputs(500.0, ("timestamp",)).pack())
+            sock.sendall(SetupInputs(INPUT_NAMES).pack())
+            sock.sendall(EmptyRequest(MessageType.CONTROL_PACKAGE_START).pack())
+            _replies(sock, decoder, 4)
+            time.sleep(0.05)  # a few ticks: the tick thread's sets are refreshed
+            conn = next(iter(runtime.rtde_connections))
+            times["reads_at_ticks"] = int(conn.reads_at_ticks)
+            times["in_wait_set"] = int(conn.read_fd in runtime._readers)
+            recipe = Recipe(1, INPUT_NAMES, tuple(INPUT_FIELDS[n] for n in INPUT_NAMES))
+            package = DataPackage(1, recipe.pack_values({INPUT_NAMES[0]: 7, INPUT_NAMES[1]: 0.5}))
+            with runtime.lock:  # the tick thread cannot read or tick meanwhile
+                times["sent"] = time.monotonic_ns()
+                sock.sendall(package.pack())
+                time.sleep(HOLD_S)
+                times["released"] = time.monotonic_ns()
+            assert handled.wait(TIMEOUT_UNIT_S)
+
+    async def run() -> None:
+        await runtime.start("127.0.0.1", Ports(rtde=0, dashboard=0, script=()))
+        port = runtime._servers[0].sockets[0].getsockname()[1]
+        ticks = asyncio.ensure_future(runtime.run_ticks())
+        try:
+            await asyncio.wait_for(asyncio.to_thread(client, port), 4 * TIMEOUT_UNIT_S)
+        finally:
+            runtime.request_stop("test done")
+            await ticks
+            await runtime.close()
+
+    asyncio.run(run())
+    assert len(arrived) == 1 and arrived[0][0] == {INPUT_NAMES[0]: 7, INPUT_NAMES[1]: 0.5}
+    times["arrival"], times["handled"] = arrived[0][1], arrived[0][2]
+    return times
+
+
+def test_a_streaming_control_client_is_read_at_ticks_with_kernel_arrival_times(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    if not servers.kernel_stamps_supported():
+        pytest.skip("no SO_TIMESTAMPNS on this platform: the fallback test covers it")
+    t = _stream_one_package(True, monkeypatch)
+    assert t["reads_at_ticks"] == 1 and t["in_wait_set"] == 0
+    assert t["handled"] >= t["released"]  # read by the tick after the hold
+    assert t["sent"] <= t["arrival"] + 1_000_000
+    assert t["arrival"] < t["released"] - 0.5 * HOLD_S * 1e9  # when it came, not when read
+
+
+def test_without_kernel_stamps_the_connection_is_waited_on(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    t = _stream_one_package(False, monkeypatch)
+    assert t["reads_at_ticks"] == 0 and t["in_wait_set"] == 1
+    assert t["sent"] <= t["arrival"] <= t["released"] <= t["handled"]  # woke as it came
