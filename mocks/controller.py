@@ -477,7 +477,8 @@ class Controller:
             self.stop_program("watchdog timeout")
 
     def servo(
-        self, q_rad: FloatArray, servo_time_s: float, *, tolerate_undone_steps: bool = False,
+        self, q_rad: FloatArray | Sequence[float], servo_time_s: float, *,
+        tolerate_undone_steps: bool = False,
         arrival_ns: int | None = None,
     ) -> bool:  # fmt: skip
         """Adopt servo setpoint ``q_rad`` (6,), held ``servo_time_s`` s, from any source.

@@ -147,11 +147,14 @@ def rotvec_of_frame(frame: Frame) -> tuple[float, float, float]:
     # near pi: n n^T from the symmetric part, the largest diagonal's row, the sign from the
     # antisymmetric part (the planner's construction)
     c = math.cos(theta)
-    rows = ((m00, m01, m02), (m10, m11, m12), (m20, m21, m22))
-    diag = [(rows[i][i] - c) / (1.0 - c) for i in range(3)]
-    row = max(range(3), key=lambda i: diag[i])  # first of equal maxima, as np.argmax
-    n = [diag[row] if j == row else 0.5 * (rows[row][j] + rows[j][row]) / (1.0 - c)
-         for j in range(3)]  # fmt: skip
+    one_c = 1.0 - c
+    d0, d1, d2 = (m00 - c) / one_c, (m11 - c) / one_c, (m22 - c) / one_c
+    if d0 >= d1 and d0 >= d2:  # the first of equal maxima, as np.argmax and max()
+        n = (d0, 0.5 * (m01 + m10) / one_c, 0.5 * (m02 + m20) / one_c)
+    elif d1 >= d2:
+        n = (0.5 * (m10 + m01) / one_c, d1, 0.5 * (m12 + m21) / one_c)
+    else:
+        n = (0.5 * (m20 + m02) / one_c, 0.5 * (m21 + m12) / one_c, d2)
     norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
     sign = -1.0 if n[0] * vx + n[1] * vy + n[2] * vz < 0.0 else 1.0
     k = sign * theta / norm

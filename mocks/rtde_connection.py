@@ -179,6 +179,10 @@ class InputOwnership:
             del self.owners[name]
 
 
+_DATA_PACKAGE = int(MessageType.DATA_PACKAGE)
+_V2_DECODERS = client_decoders(PROTOCOL_VERSION)
+
+
 class RtdeServerConnection:
     """State of one client connection: negotiated version, recipes, streaming flag.
 
@@ -227,6 +231,19 @@ class RtdeServerConnection:
             return [ProtocolViolation(str(exc))]
         events: list[Event] = []
         for raw in frames:
+            if raw.message_type == _DATA_PACKAGE and self._decoders is _V2_DECODERS:
+                # an input package of a known recipe, the streaming case: decoded directly
+                # (what DataPackage.unpack and _input_package do when nothing is wrong)
+                payload = raw.payload
+                recipe = self.input_recipes.get(payload[0]) if payload else None
+                if recipe is not None:
+                    try:
+                        values = recipe.unpack_values(payload[1:])
+                    except struct.error:
+                        pass  # the general path reports it
+                    else:
+                        events.append(InputReceived(payload[0], values, arrival_ns))
+                        continue
             decode = self._decoders.get(raw.message_type)
             if decode is None:
                 events.append(

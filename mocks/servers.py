@@ -373,10 +373,10 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
         if transport is None:
             return
         for event in self.conn.receive_data(data, arrival_ns):
-            if isinstance(event, Reply):
-                self.send(event.data)
-            elif isinstance(event, InputReceived):
+            if isinstance(event, InputReceived):  # the streaming case first
                 self.runtime.on_rtde_input(event.values, event.arrival_ns)
+            elif isinstance(event, Reply):
+                self.send(event.data)
             elif isinstance(event, PacketDropped):
                 self.runtime.journal.event(
                     "dropped_packet", f"rtde #{self.conn.connection_id}: {event.reason}"

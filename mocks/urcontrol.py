@@ -163,10 +163,10 @@ class UrRtdeControlScript:
         if self.c.program is None or self._waiting is not None:
             return True  # paused, stopped or inside a blocking move: recorded, not executed
         if servo:  # every servo setpoint, as it arrives, through the controller's safety check
-            q = np.array(setpoint)
+            q: tuple[float, ...] | np.ndarray = setpoint  # Controller.servo makes its array
             if cmd == SERVO_L:
                 try:
-                    q = self.c.ik(q, self.c.target_q)
+                    q = self.c.ik(np.array(setpoint), self.c.target_q)
                 except PlannerError as exc:
                     self.c.stop_program(f"runtime error: servoL: {exc}", decelerate=False)
                     return False

@@ -304,3 +304,55 @@ def test_the_adopted_setpoint_shortcut_changes_no_tick(seed: int) -> None:
         runs.append((trace, dict(journal.counts)))
     assert runs[0] == runs[1]
     assert runs[0][1].get("event:protective_stop", 0) >= 1  # the check refused some
+
+
+def test_input_package_fast_path_gives_the_general_paths_events(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Valid packages of each recipe, an unknown recipe id, wrong sizes, an empty ``U`` and a
+    protocol 1 connection: the events of the direct decoding equal those of the general one."""
+    from drivers.wire.rtde_fields import INPUT_FIELDS, Recipe
+    from drivers.wire.rtde_protocol import (
+        DataPackage,
+        MessageType,
+        RequestProtocolVersion,
+        SetupInputs,
+        frame,
+    )
+    from mocks import rtde_connection
+    from mocks.rtde_connection import InputOwnership, RtdeServerConnection
+    from tests.test_rtde_recipe_codec import _value
+
+    rng = np.random.default_rng(RNG_SEED)
+    names = sorted(INPUT_FIELDS)
+    recipes = [tuple(rng.choice(names, size=int(rng.integers(1, 12)), replace=False))
+               for _ in range(3)]  # fmt: skip
+
+    def events(fast: bool, protocol: int, stream: bytes) -> list[object]:
+        monkeypatch.setattr(rtde_connection, "_V2_DECODERS",
+                            rtde_connection.client_decoders(2) if fast else None)  # fmt: skip
+        spec = CONTROLLERS["e-series"]
+        from drivers.wire.rtde_protocol import ControllerVersion
+
+        conn = RtdeServerConnection(1, ControllerVersion(*spec.version), 500.0, InputOwnership())
+        out = conn.receive_data(RequestProtocolVersion(protocol).pack(), 0)
+        for rnames in recipes:
+            out += conn.receive_data(SetupInputs(rnames).pack(), 0)
+        return out + conn.receive_data(stream, 123)
+
+    for protocol in (2, 1):
+        packages = []
+        for _ in range(30):
+            rid = int(rng.integers(1, 5))  # 4: unknown
+            rnames = recipes[(rid - 1) % 3]
+            recipe = Recipe(1, rnames, tuple(INPUT_FIELDS[n] for n in rnames))
+            body = recipe.pack_values({n: _value(INPUT_FIELDS[n], rng) for n in rnames})
+            if rng.random() < 0.2:
+                body = body[:-1]
+            packages.append(DataPackage(None if protocol == 1 else rid, body).pack())
+        packages.append(frame(MessageType.DATA_PACKAGE, b""))
+        stream = b"".join(packages)
+        fast = events(True, protocol, stream)
+        assert fast == events(False, protocol, stream)
+        kinds = {type(e).__name__ for e in fast}
+        assert {"InputReceived", "PacketDropped"} <= kinds
