@@ -11,13 +11,9 @@ each tick it writes every started RTDE connection's due data package straight to
 (:class:`mocks.servers.DirectSender`); the event loop accepts and closes connections and
 serves the dashboard, the script ports and Modbus.
 
-A streaming control client (started, with input recipes) is not waited on: where the kernel
-reports receive times (Linux ``SO_TIMESTAMPNS``), the tick thread reads what it sent once per
-tick, just before the tick, and each package's arrival time is the kernel's receive time
-(:attr:`mocks.servers.RtdeProtocol.reads_at_ticks`). The controller takes its inputs once per
-tick, so a package is applied by the same tick either way; its recorded arrival is when it
-reached the socket, without the tick thread's wake-up latency; and a 500 Hz servo stream costs
-one wake-up a tick instead of two.
+Where the kernel reports receive times (Linux ``SO_TIMESTAMPNS``), an input package's arrival
+time is the kernel's receive time (:attr:`mocks.servers.RtdeProtocol.kernel_stamps`), not the
+moment the tick thread woke: a package that comes while a tick runs keeps its own time.
 
 One lock (:attr:`MockRuntime.lock`) serializes the tick thread and the event loop's callbacks,
 so a tick sees every input package either entirely or not at all, as before.
@@ -118,12 +114,8 @@ class MockRuntime:
         self.lock = threading.RLock()
         """Serializes the tick thread and the event loop's callbacks (see the module doc)."""
         self._readers: dict[int, RtdeProtocol] = {}
-        """RTDE connections the tick thread waits on and reads when they have data, by
-        descriptor (replaced whole, never changed in place, so the tick thread can wait on a
-        snapshot without the lock)."""
-        self._tick_readers: tuple[RtdeProtocol, ...] = ()
-        """RTDE connections the tick thread reads once per tick, just before it
-        (:attr:`mocks.servers.RtdeProtocol.reads_at_ticks`: streaming control clients)."""
+        """RTDE connections the tick thread reads, by descriptor (replaced whole, never
+        changed in place, so the tick thread can wait on a snapshot without the lock)."""
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
@@ -269,9 +261,7 @@ class MockRuntime:
 
     def rtde_readers_changed(self) -> None:
         """Refresh the tick thread's sets of RTDE sockets and wake it (under :attr:`lock`)."""
-        reading = [c for c in self.rtde_connections if c.read_fd >= 0]
-        self._readers = {c.read_fd: c for c in reading if not c.reads_at_ticks}
-        self._tick_readers = tuple(c for c in reading if c.reads_at_ticks)
+        self._readers = {c.read_fd: c for c in self.rtde_connections if c.read_fd >= 0}
         self._wake_tick_thread()
 
     def _wake_tick_thread(self) -> None:
@@ -418,8 +408,6 @@ class MockRuntime:
                     missed = (now - deadline) // period_ns
                     self.journal.event("tick_overrun", f"skipped {missed} control ticks")
                     deadline += missed * period_ns
-                for conn in self._tick_readers:  # what streamed in since the last tick
-                    conn.read_ready(now)
                 self._tick_once(deadline, period_ns)
             deadline += period_ns
 

@@ -260,9 +260,8 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
     and calls :meth:`read_ready` when one has data, with the time it woke as the arrival
     time (or the kernel's receive time, :attr:`kernel_stamps`). An input package therefore
     costs one wake-up of one thread, with no event-loop turn and no hand-over between
-    threads; a streaming control client's packages cost none (:attr:`reads_at_ticks`: read
-    once per tick, just before it). End of stream and errors go back to the event loop,
-    which closes the transport (:meth:`connection_lost` then releases the descriptor).
+    threads. End of stream and errors go back to the event loop, which closes the transport
+    (:meth:`connection_lost` then releases the descriptor).
     """
 
     def __init__(self, runtime: ServerHost, connection_id: int) -> None:
@@ -325,21 +324,13 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
             self.read_fd = -1
             self.runtime.rtde_readers_changed()
 
-    @property
-    def reads_at_ticks(self) -> bool:
-        """Whether the tick thread reads this connection once per tick, just before the tick,
-        instead of waking for each of its packages: a started connection with input recipes
-        (a control client streaming setpoints) whose reads carry kernel receive times. Its
-        packages are applied before the same tick as when read at once (the controller takes
-        inputs once per tick), and their arrival times are the kernel's."""
-        return self.kernel_stamps and self.conn.started and bool(self.conn.input_recipes)
-
     def read_ready(self, arrival_ns: int) -> None:
-        """The socket has data, or it is the tick (the tick thread, under the runtime lock):
-        read and handle what is there; at the end of the stream or an error, stop reading and
-        let the event loop close. The packages' arrival time is the kernel's receive time when
-        the read carries one (:attr:`kernel_stamps`), else ``arrival_ns`` (monotonic ns, when
-        the tick thread woke)."""
+        """The socket has data (the tick thread, under the runtime lock): read and handle it;
+        at the end of the stream or an error, stop reading and let the event loop close. The
+        packages' arrival time is the kernel's receive time when the read carries one
+        (:attr:`kernel_stamps`), else ``arrival_ns`` (monotonic ns, when the tick thread
+        woke). Packages that waited together share the later time (the kernel merges
+        segments queued unread, and their stamps with them)."""
         reader = self._read_sock
         if self.read_fd < 0 or reader is None:
             return
@@ -391,11 +382,8 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
                     "rtde_start" if event.started else "rtde_pause",
                     f"rtde #{self.conn.connection_id}",
                 )
-                self.runtime.rtde_readers_changed()  # reads_at_ticks may have changed
             elif isinstance(event, RecipeConfigured):
                 rid = event.recipe.recipe_id if event.recipe else "refused"
-                if event.direction == "input":
-                    self.runtime.rtde_readers_changed()  # reads_at_ticks may have changed
                 names = ",".join(event.names)
                 if len(names) > 200:
                     names = f"{names[:200]}... ({len(event.names)} names)"

@@ -1,12 +1,11 @@
-"""Input packages of a streaming control client are read once per tick, with the kernel's
-receive time as their arrival (:attr:`mocks.servers.RtdeProtocol.reads_at_ticks`).
+"""An input package's arrival time is the kernel's receive time
+(:attr:`mocks.servers.RtdeProtocol.kernel_stamps`), not when the tick thread got to it.
 
-An in-process :class:`mocks.runtime.MockRuntime` on ephemeral loopback ports and a raw RTDE
-client (plain sockets: no ur_rtde, no GIL held): after ``S``, the client's connection leaves
-the tick thread's wait set; a package sent while the tick thread is held up (the runtime lock
-taken for a while) is handled only after the hold, yet its arrival time is when it was sent.
-Without kernel stamps (the fallback), the connection stays in the wait set and the arrival is
-when the tick thread woke for it.
+A raw socket pair shows the stamp is the receive time, not the read time. Then an in-process
+:class:`mocks.runtime.MockRuntime` on ephemeral loopback ports and a raw RTDE client (plain
+sockets: no ur_rtde, no GIL held): a package sent while the tick thread is busy in a tick
+(made slow for the test) is handled after that tick, yet its arrival time is when it was
+sent. Without kernel stamps (the fallback), the arrival is when the tick thread read it.
 """
 
 from __future__ import annotations
@@ -37,8 +36,7 @@ from planner.controllers import CONTROLLERS
 from tests.mockproc import TIMEOUT_UNIT_S
 
 HOLD_S = 0.08
-"""How long the test holds the tick thread up after sending a package, s (40 ticks: below
-the catch-up bound, no tick is skipped)."""
+"""How long the slow tick lasts, s (40 periods: below the catch-up bound)."""
 INPUT_NAMES = ("input_int_register_40", "input_double_register_40")
 
 
@@ -50,6 +48,7 @@ def test_kernel_arrival_is_the_receive_time_not_the_read_time() -> None:
         ours, _ = server.accept()
         with ours:
             ours.setsockopt(socket.SOL_SOCKET, servers.SO_TIMESTAMPNS, 1)
+            time.sleep(0.05)  # the kernel turns receive stamps on shortly after the first ask
             sent_ns = time.monotonic_ns()
             client.sendall(b"x" * 96)
             time.sleep(HOLD_S)
@@ -71,19 +70,29 @@ def _replies(sock: socket.socket, decoder: FrameDecoder, n: int) -> list[int]:
 
 
 def _stream_one_package(kernel: bool, monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
-    """Connect, set up, start, send one package while the tick thread is held; times (ns)."""
+    """Connect, set up, start, send one package during a slow tick; times (monotonic ns)."""
     if not kernel:
         monkeypatch.setattr(servers, "kernel_stamps_supported", lambda: False)
     spec = CONTROLLERS["e-series"]
     runtime = MockRuntime(spec, MockJournal(NullRecorder()))
     arrived: list[tuple[Mapping[str, object], int, int]] = []
-    handled = threading.Event()
+    handled, slow_tick, in_slow_tick = threading.Event(), threading.Event(), threading.Event()
 
     def on_rtde_input(values: Mapping[str, object], arrival_ns: int) -> None:
         arrived.append((values, arrival_ns, time.monotonic_ns()))
         handled.set()
 
+    tick_once = runtime._tick_once
+
+    def slow_tick_once(deadline_ns: int, period_ns: int) -> None:
+        if slow_tick.is_set():
+            slow_tick.clear()
+            in_slow_tick.set()
+            time.sleep(HOLD_S)  # the tick thread is busy: nobody reads the socket
+        tick_once(deadline_ns, period_ns)
+
     runtime.on_rtde_input = on_rtde_input  # type: ignore[method-assign]
+    runtime._tick_once = slow_tick_once  # type: ignore[method-assign]
     times: dict[str, int] = {}
 
     def client(port: int) -> None:
@@ -94,17 +103,14 @@ def _stream_one_package(kernel: bool, monkeypatch: pytest.MonkeyPatch) -> dict[s
             sock.sendall(SetupInputs(INPUT_NAMES).pack())
             sock.sendall(EmptyRequest(MessageType.CONTROL_PACKAGE_START).pack())
             _replies(sock, decoder, 4)
-            time.sleep(0.05)  # a few ticks: the tick thread's sets are refreshed
             conn = next(iter(runtime.rtde_connections))
-            times["reads_at_ticks"] = int(conn.reads_at_ticks)
-            times["in_wait_set"] = int(conn.read_fd in runtime._readers)
+            times["kernel_stamps"] = int(conn.kernel_stamps)
             recipe = Recipe(1, INPUT_NAMES, tuple(INPUT_FIELDS[n] for n in INPUT_NAMES))
             package = DataPackage(1, recipe.pack_values({INPUT_NAMES[0]: 7, INPUT_NAMES[1]: 0.5}))
-            with runtime.lock:  # the tick thread cannot read or tick meanwhile
-                times["sent"] = time.monotonic_ns()
-                sock.sendall(package.pack())
-                time.sleep(HOLD_S)
-                times["released"] = time.monotonic_ns()
+            slow_tick.set()
+            assert in_slow_tick.wait(TIMEOUT_UNIT_S)
+            times["sent"] = time.monotonic_ns()
+            sock.sendall(package.pack())
             assert handled.wait(TIMEOUT_UNIT_S)
 
     async def run() -> None:
@@ -124,21 +130,20 @@ def _stream_one_package(kernel: bool, monkeypatch: pytest.MonkeyPatch) -> dict[s
     return times
 
 
-def test_a_streaming_control_client_is_read_at_ticks_with_kernel_arrival_times(
+def test_an_input_package_keeps_its_kernel_arrival_time_while_a_tick_runs(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     if not servers.kernel_stamps_supported():
         pytest.skip("no SO_TIMESTAMPNS on this platform: the fallback test covers it")
     t = _stream_one_package(True, monkeypatch)
-    assert t["reads_at_ticks"] == 1 and t["in_wait_set"] == 0
-    assert t["handled"] >= t["released"]  # read by the tick after the hold
-    assert t["sent"] <= t["arrival"] + 1_000_000
-    assert t["arrival"] < t["released"] - 0.5 * HOLD_S * 1e9  # when it came, not when read
+    assert t["kernel_stamps"] == 1
+    assert t["sent"] <= t["arrival"] + 1_000_000  # clock offsets taken ~1 us apart
+    assert t["handled"] - t["arrival"] >= 0.5 * HOLD_S * 1e9  # when it came, not when read
 
 
-def test_without_kernel_stamps_the_connection_is_waited_on(
+def test_without_kernel_stamps_the_arrival_is_the_read_time(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     t = _stream_one_package(False, monkeypatch)
-    assert t["reads_at_ticks"] == 0 and t["in_wait_set"] == 1
-    assert t["sent"] <= t["arrival"] <= t["released"] <= t["handled"]  # woke as it came
+    assert t["kernel_stamps"] == 0
+    assert t["arrival"] - t["sent"] >= 0.5 * HOLD_S * 1e9  # read after the slow tick
