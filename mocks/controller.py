@@ -622,8 +622,9 @@ class Controller:
         else:
             self.target_qd = np.zeros(6)
         self.target_qdd = (self.target_qd - qd_prev) / self.dt_s
-        self.still_ticks = 0 if self.target_qd.any() else self.still_ticks + 1
         self._publish()
+        moving = any(self.values["target_qd"])  # type: ignore[arg-type]  # target_qd's floats
+        self.still_ticks = 0 if moving else self.still_ticks + 1
 
     def place_at(self, q_rad: FloatArray) -> None:
         """Stand the arm still at joints (6,) rad (before anything runs: ``--world``'s start

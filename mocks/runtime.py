@@ -117,6 +117,14 @@ class MockRuntime:
         """RTDE connections the tick thread reads, by descriptor (replaced whole, never
         changed in place, so the tick thread can wait on a snapshot without the lock)."""
         self._wake_r, self._wake_w = os.pipe()
+        self._wait_set: tuple[dict[int, RtdeProtocol], int, list[int], int] = (
+            {},
+            self._wake_r,
+            [self._wake_r],
+            self._wake_r,
+        )
+        """What the tick thread waits on, replaced whole: :attr:`_readers`, the wake pipe's
+        descriptor, every descriptor, the largest."""
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
         self.stop_event = asyncio.Event()
@@ -261,7 +269,10 @@ class MockRuntime:
 
     def rtde_readers_changed(self) -> None:
         """Refresh the tick thread's sets of RTDE sockets and wake it (under :attr:`lock`)."""
-        self._readers = {c.read_fd: c for c in self.rtde_connections if c.read_fd >= 0}
+        readers = {c.read_fd: c for c in self.rtde_connections if c.read_fd >= 0}
+        fds = [self._wake_r, *readers]
+        self._readers = readers
+        self._wait_set = (readers, self._wake_r, fds, max(fds))
         self._wake_tick_thread()
 
     def _wake_tick_thread(self) -> None:
@@ -418,10 +429,12 @@ class MockRuntime:
         milliseconds), so the wait ends on the tick's deadline; beyond ``FD_SETSIZE``
         descriptors ``poll`` waits the whole milliseconds and ``time.sleep`` the rest.
         """
-        readers = self._readers
-        fds = [self._wake_r, *readers]
+        readers, wake, fds, top = self._wait_set
+        if wake != self._wake_r:  # the pipe was closed meanwhile (shutdown)
+            fds = [self._wake_r, *readers]
+            top = max(fds)
         try:
-            if max(fds) < SELECT_FD_LIMIT:
+            if top < SELECT_FD_LIMIT:
                 ready = select.select(fds, [], [], timeout_s)[0]
             else:
                 poller = select.poll()
