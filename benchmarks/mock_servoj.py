@@ -4,7 +4,8 @@ Starts ``python -m mocks`` on a loopback address with ``--record``, connects ur_
 RTDEControlInterface and RTDEReceiveInterface, streams a smooth servoJ trajectory at the
 controller's rate (500 Hz e-Series, 125 Hz CB3) and prints the mock's CPU use, the packet
 counts and the servoJ inter-arrival p50/p99 measured by the mock (arrival times in the
-recording)::
+recording: the kernel's receive time of each package where Linux reports it, ``SO_TIMESTAMPNS``,
+else when the mock read it)::
 
     python benchmarks/mock_servoj.py [--controller e-series] [--duration-s 10] [--host 127.0.0.2]
         [--record-state-every N] [--runs N]
