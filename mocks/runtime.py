@@ -8,9 +8,12 @@ to 1 ms late); a tick that is late runs as soon as possible and the schedule cat
 controller time never drifts from the wall clock. An RTDE input package that arrives first is
 read and handled by the same thread (:meth:`mocks.servers.RtdeProtocol.read_ready`), and after
 each tick it writes every started RTDE connection's due data package straight to its socket
-(:class:`mocks.servers.DirectSender`): a streaming mock wakes one thread once a tick and once
-per input package; the event loop accepts and closes connections and serves the dashboard,
-the script ports and Modbus.
+(:class:`mocks.servers.DirectSender`); the event loop accepts and closes connections and
+serves the dashboard, the script ports and Modbus.
+
+Where the kernel reports receive times (Linux ``SO_TIMESTAMPNS``), an input package's arrival
+time is the kernel's receive time (:attr:`mocks.servers.RtdeProtocol.kernel_stamps`), not the
+moment the tick thread woke: a package that comes while a tick runs keeps its own time.
 
 One lock (:attr:`MockRuntime.lock`) serializes the tick thread and the event loop's callbacks,
 so a tick sees every input package either entirely or not at all, as before.
@@ -114,6 +117,14 @@ class MockRuntime:
         """RTDE connections the tick thread reads, by descriptor (replaced whole, never
         changed in place, so the tick thread can wait on a snapshot without the lock)."""
         self._wake_r, self._wake_w = os.pipe()
+        self._wait_set: tuple[dict[int, RtdeProtocol], int, list[int], int] = (
+            {},
+            self._wake_r,
+            [self._wake_r],
+            self._wake_r,
+        )
+        """What the tick thread waits on, replaced whole: :attr:`_readers`, the wake pipe's
+        descriptor, every descriptor, the largest."""
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
         self.stop_event = asyncio.Event()
@@ -121,6 +132,8 @@ class MockRuntime:
         self._next_connection_id = 1
         self._servers: list[asyncio.base_events.Server] = []
         self._host, self._ports = "127.0.0.1", Ports()
+        self._script_roles = (self._ports.script, roles_of_ports(self._ports.script))
+        """The script ports and their roles (:func:`roles_of_ports`), looked up every tick."""
         self._loop: asyncio.AbstractEventLoop | None = None
         self._input_budget = 2 * INPUT_EVENTS_PER_S
         self._input_budget_ns = time.monotonic_ns()
@@ -156,7 +169,7 @@ class MockRuntime:
     def on_rtde_input(self, values: Mapping[str, object], arrival_ns: int) -> None:
         """A validated input package from any RTDE connection."""
         script = self.script
-        if script is None or f"input_int_register_{script.off}" not in values:
+        if script is None or script.command_register not in values:
             self._journal_input(values, arrival_ns)
         deliver_input(self.controller, script, values, arrival_ns)
 
@@ -255,8 +268,11 @@ class MockRuntime:
         return True
 
     def rtde_readers_changed(self) -> None:
-        """Refresh the tick thread's set of RTDE sockets and wake it (under :attr:`lock`)."""
-        self._readers = {c.read_fd: c for c in self.rtde_connections if c.read_fd >= 0}
+        """Refresh the tick thread's sets of RTDE sockets and wake it (under :attr:`lock`)."""
+        readers = {c.read_fd: c for c in self.rtde_connections if c.read_fd >= 0}
+        fds = [self._wake_r, *readers]
+        self._readers = readers
+        self._wait_set = (readers, self._wake_r, fds, max(fds))
         self._wake_tick_thread()
 
     def _wake_tick_thread(self) -> None:
@@ -290,11 +306,13 @@ class MockRuntime:
         state_due = out.state_due(controller_time_ns)  # the 10 Hz clock runs without clients
         if not self.script_connections:
             return
-        roles = roles_of_ports(self._ports.script)
+        roles = self._script_roles
+        if roles[0] != self._ports.script:  # restarted on other ports (tests)
+            roles = self._script_roles = (self._ports.script, roles_of_ports(self._ports.script))
         state = realtime = b""
         writes: list[tuple[ScriptProtocol, bytes]] = []
         for conn in list(self.script_connections):
-            role = roles.get(conn.port)
+            role = roles[1].get(conn.port)
             if role == "realtime" and out.realtime_layout is not None and conn.accepts_state():
                 realtime = realtime or out.realtime_packet()
                 writes.append((conn, realtime))
@@ -418,10 +436,12 @@ class MockRuntime:
         milliseconds), so the wait ends on the tick's deadline; beyond ``FD_SETSIZE``
         descriptors ``poll`` waits the whole milliseconds and ``time.sleep`` the rest.
         """
-        readers = self._readers
-        fds = [self._wake_r, *readers]
+        readers, wake, fds, top = self._wait_set
+        if wake != self._wake_r:  # the pipe was closed meanwhile (shutdown)
+            fds = [self._wake_r, *readers]
+            top = max(fds)
         try:
-            if max(fds) < SELECT_FD_LIMIT:
+            if top < SELECT_FD_LIMIT:
                 ready = select.select(fds, [], [], timeout_s)[0]
             else:
                 poller = select.poll()
