@@ -222,6 +222,7 @@ def ik_rows(
     wrist: ArrayLike,
     elbow: ArrayLike,
     slack: float = 1e-9,
+    trig: FloatArray | None = None,
 ) -> FloatArray:
     """The closed form (:func:`ik_flags` on a table with the nominal UR structure) in
     component-major layout, the path kernel's form: TCP orientations ``rotation`` (3, 3, N)
@@ -231,6 +232,11 @@ def ik_rows(
     Flags are scalars or (N,). The same steps as the 4x4 form of the UR geometry, written on
     component rows: joint 1 from the wrist centre, 5 from the flange position, 6 from the
     orientation, 2-4 from the planar problem in frame 1 (``T14 = A1^-1 T (A5 A6)^-1``).
+
+    ``trig`` (2, 6, N), when given, receives the cosines and sines of the six angles as the
+    closed form computes them on its way (the same angles to rounding; joint 4's from its
+    atan2 arguments normalised), for the joint rates' frame chain
+    (:func:`planner.joint_rates.joint_rates_rows`); NaN columns where out of reach.
     """
     r, p = rotation, position_m
     if robot.has_tcp:  # the flange: T inv(TCP), R_f = R Rc^T, p_f = p - R_f pc
@@ -285,9 +291,16 @@ def ik_rows(
     s3, cos3 = np.sin(q3), np.cos(q3)
     q2 = np.arctan2(y14, x14) - np.arctan2(a3 * s3, a2 + a3 * cos3)
     # T34 = (A2 A3)^-1 T14: q4 from its first rotation column
-    col = _mat_t_vec(_dh_rotation(np.cos(q2), np.sin(q2), alpha[1]), col)
+    c2, s2 = np.cos(q2), np.sin(q2)
+    col = _mat_t_vec(_dh_rotation(c2, s2, alpha[1]), col)
     c34, s34 = _mat_t_vec(_dh_rotation(cos3, s3, alpha[2]), col, components=2)
     q4 = np.arctan2(s34, c34)
+    if trig is not None:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            norm = np.hypot(c34, s34)
+        for k, (c, s) in enumerate(((c1, s1), (c2, s2), (cos3, s3), (c34 / norm, s34 / norm),
+                                    (cos5, s5), (c6, s6))):  # fmt: skip
+            trig[0, k], trig[1, k] = c, s
     sol = np.stack(np.broadcast_arrays(q1, q2, q3, q4, q5, q6))
     bad = ~np.all(np.isfinite(sol), axis=0)
     out = _wrap_ik(sol)

@@ -116,21 +116,33 @@ def joint_rates(
 
 
 def joint_rates_rows(
-    robot: RobotModel, q_rows: FloatArray, twist_rows: FloatArray, rate_rows: FloatArray
+    robot: RobotModel,
+    q_rows: FloatArray,
+    twist_rows: FloatArray,
+    rate_rows: FloatArray,
+    trig: tuple[FloatArray, FloatArray] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """:func:`joint_rates` in component-major layout: ``q_rows``, ``twist_rows``,
-    ``rate_rows`` (6, N) -> ``q'``, ``q''`` (6, N)."""
-    jt, origins = chain_axes_origins(robot, q_rows)
+    ``rate_rows`` (6, N) -> ``q'``, ``q''`` (6, N). ``trig``: the cosines and sines (6, N) of
+    ``q_rows`` when the caller has them (the closed-form IK computes them on its way)."""
+    if robot.has_ur_structure:
+        cos_q, sin_q = (np.cos(q_rows), np.sin(q_rows)) if trig is None else trig
+        jt, origins = ur_chain(robot, cos_q, sin_q)
+    else:
+        jt, origins = chain_axes_origins(robot, q_rows)
     z = jt[3:]
     arm = origins[:, 6:7] - origins[:, :6]  # (3, 6, N) p_TCP - p_i
     cross_rows(z, arm, out=jt[:3])  # linear part: z_i x (p_TCP - p_i)
-    jac = np.moveaxis(jt, -1, 0)  # (N, 6, 6) view: rows [v; w], columns the joints
-    size = 1.0 + sum(abs(v) for v in robot.a_m + robot.d_m)  # m
-    inverse = _ur_inverse(jt, origins, size) if robot.has_ur_structure else None
-    if inverse is None:
-        qd_rows = np.ascontiguousarray(_solve(jac, twist_rows.T).T)  # (6, N)
+    if robot.has_ur_structure:
+        size = 1.0 + sum(abs(v) for v in robot.a_m + robot.d_m)  # m
+        solve = _UrSolver(jt, origins, size).solve
     else:
-        qd_rows = _apply(inverse, twist_rows)
+        jac = np.moveaxis(jt, -1, 0)  # (N, 6, 6) view: rows [v; w], columns the joints
+
+        def solve(b_rows: FloatArray) -> FloatArray:
+            return np.ascontiguousarray(_solve(jac, b_rows.T).T)
+
+    qd_rows = solve(twist_rows)
     qd_safe = np.where(np.isfinite(qd_rows), qd_rows, 0.0)  # (nan_to_num of q' in J')
     u = z * qd_safe  # (3, 6, N) u_i = z_i q'_i
     w = np.empty_like(u)  # angular velocity before joint i
@@ -145,91 +157,177 @@ def joint_rates_rows(
     bias = np.empty_like(rate_rows)
     bias[:3] = lin.sum(axis=1)
     bias[3:] = g.sum(axis=1)
-    if inverse is None:
-        qdd_rows = _solve(jac, (rate_rows - bias).T).T
-    else:
-        qdd_rows = _apply(inverse, rate_rows - bias)
-    return qd_rows, qdd_rows
+    np.subtract(rate_rows, bias, out=bias)
+    return qd_rows, solve(bias)
 
 
-#: Determinants of the closed-form inverse (:func:`_ur_inverse`; unit vectors, lengths scaled
+def ur_chain(
+    robot: RobotModel, cos_q: FloatArray, sin_q: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`chain_axes_origins` of a table with the nominal UR structure
+    (:attr:`RobotModel.has_ur_structure`) from the cosines and sines (6, N) of its joints.
+
+    Joints 2-4 turn about one axis ``n = (s1, -c1, 0)``, so their frames are planar in the
+    plane of frame 1's x axis ``(c1, s1, 0)`` and the base z: the chain is written on the
+    plane's two coordinates (the angles' sums by their addition formulas) and lifted to the
+    base frame once, and the twists' cosines of +-pi/2 are exact zeros (the generic chain
+    multiplies by cos(pi/2) = 6e-17). The same frames to rounding."""
+    n = cos_q.shape[1]
+    c1, c2, c3, c4, c5, c6 = cos_q
+    s1, s2, s3, s4, s5, s6 = sin_q
+    d1, d4, d5, d6 = robot.d_m[0], robot.d_m[3], robot.d_m[4], robot.d_m[5]
+    a2, a3 = robot.a_m[1], robot.a_m[2]
+    jt = np.empty((6, 6, n))
+    origins = np.empty((3, 7, n))
+    # planar angles of joints 2-4: x_2 = (c2, s2), x_3 = (c23, s23), x_4 = (c234, s234)
+    c23 = c2 * c3 - s2 * s3
+    s23 = s2 * c3 + c2 * s3
+    c234 = c23 * c4 - s23 * s4
+    s234 = s23 * c4 + c23 * s4
+    jt[3:, 0] = ((0.0,), (0.0,), (1.0,))
+    jt[3, 1:4], jt[4, 1:4], jt[5, 1:4] = s1, -c1, 0.0  # z_1 = z_2 = z_3 = n
+    z4 = jt[3:, 4]  # (s234 c1, s234 s1, -c234)
+    np.multiply(s234, c1, out=z4[0])
+    np.multiply(s234, s1, out=z4[1])
+    np.negative(c234, out=z4[2])
+    # z_5 = c5 y_4 - s5 x_4, y_4 = n, x_4 = (c234 c1, c234 s1, s234)
+    sc = s5 * c234
+    z5 = jt[3:, 5]
+    np.subtract(c5 * s1, sc * c1, out=z5[0])
+    np.subtract(-c5 * c1, sc * s1, out=z5[1])
+    np.multiply(-s5, s234, out=z5[2])
+    # origins: radial distance along (c1, s1, 0) and height of frames 2, 3 and 5
+    r2, h2 = a2 * c2, d1 + a2 * s2
+    r3, h3 = r2 + a3 * c23, h2 + a3 * s23
+    r5 = r3 + d5 * s234
+    origins[:, 0] = 0.0
+    origins[:2, 1], origins[2, 1] = 0.0, d1
+    for i, (r, h) in enumerate(((r2, h2), (r3, h3)), start=2):
+        np.multiply(r, c1, out=origins[0, i])
+        np.multiply(r, s1, out=origins[1, i])
+        origins[2, i] = h
+    origins[0, 4] = origins[0, 3] + d4 * s1  # p_4 = p_3 + d4 n
+    origins[1, 4] = origins[1, 3] - d4 * c1
+    origins[2, 4] = h3
+    origins[0, 5] = r5 * c1 + d4 * s1  # p_5 = p_4 + d5 z_4
+    origins[1, 5] = r5 * s1 - d4 * c1
+    origins[2, 5] = h3 - d5 * c234
+    p6 = origins[:, 6]
+    np.multiply(z5, d6, out=p6)
+    p6 += origins[:, 5]
+    if robot.has_tcp:  # p_TCP = p_6 + R_6 t: x_6 = c6 x_5 + s6 y_5, y_6 = c6 y_5 - s6 x_5
+        t = robot.tcp_in_flange[:3, 3]
+        x4 = np.stack([c234 * c1, c234 * s1, s234])
+        y4 = jt[3:, 1]
+        x5 = c5 * x4 + s5 * y4
+        y5 = -z4
+        p6 += t[0] * (c6 * x5 + s6 * y5) + t[1] * (c6 * y5 - s6 * x5) + t[2] * z5
+    return jt, origins
+
+
+#: Determinants of the closed-form inverse (:class:`_UrSolver`; unit vectors, lengths scaled
 #: by the arm's size) at most this are exactly singular in floating point: the rates are inf.
 SINGULAR_TOLERANCE = 1e-14
+
+
+class _UrSolver:
+    """``J^-1 b`` of an arm with the nominal UR structure in closed form, from the frames of
+    :func:`ur_chain` (``jt`` (6, 6, N), ``origins`` (3, 7, N)); ``size`` (m) scales the
+    tolerance of the determinants with lengths. Samples where ``J`` is exactly singular
+    (:data:`SINGULAR_TOLERANCE`) give inf columns, as LAPACK's zero pivot did.
+
+    The axes of joints 2-4 are one direction ``n = (n_x, n_y, 0)`` and the axes of joints 5
+    and 6 meet at ``P = p_5``, so at ``P`` (``v_P = v + w x (P - p_TCP)``; ``z_0 = e_z``,
+    ``p_0 = 0``):
+
+    * ``n . v_P = n . (z_0 x P) q'_1`` (joints 2-6 move P normal to ``n`` or not at all):
+      ``q'_1``, zero at the shoulder singularity;
+    * ``w - z_0 q'_1 = n s + z_4 q'_5 + z_5 q'_6`` with ``s = q'_2 + q'_3 + q'_4``: a 3x3
+      system by Cramer's rule, ``D = n . (z_4 x z_5)`` zero at the wrist singularity;
+    * ``v_P - z_0 x P q'_1 - n x (P - p_3) s = n x (A q'_2 + B q'_3)`` with
+      ``A = p_3 - p_1``, ``B = p_3 - p_2`` normal to ``n``: the planar 2x2 system,
+      ``E = n . (A x B)`` zero at the elbow singularity; ``q'_4 = s - q'_2 - q'_3``.
+
+    Every unknown is a linear functional of ``[v; w]``: the constructor computes the
+    functionals' vectors once, :meth:`solve` applies them to a right-hand side."""
+
+    def __init__(self, jt: FloatArray, origins: FloatArray, size: float) -> None:
+        nx, ny = jt[3, 1], jt[4, 1]
+        ax, ay, az = jt[3:, 4]
+        bx, by, bz = jt[3:, 5]
+        p3, pw = origins[:, 3], origins[:, 5]
+        self.n, self.pw = (nx, ny), (pw[0], pw[1])
+        den1 = ny * pw[0] - nx * pw[1]  # n . (z_0 x P)
+        wrist = np.empty((3, 3, nx.shape[0]))  # rows z_4 x z_5, z_5 x n, n x z_4
+        np.subtract(ay * bz, az * by, out=wrist[0, 0])
+        np.subtract(az * bx, ax * bz, out=wrist[0, 1])
+        np.subtract(ax * by, ay * bx, out=wrist[0, 2])
+        wrist[1, 0], wrist[1, 1], wrist[1, 2] = -bz * ny, bz * nx, bx * ny - by * nx
+        wrist[2, 0], wrist[2, 1], wrist[2, 2] = ny * az, -nx * az, nx * ay - ny * ax
+        det_w = nx * wrist[0, 0] + ny * wrist[0, 1]
+        a_vec, b_vec = p3 - origins[:, 1], p3 - origins[:, 2]
+        nb, na, k3 = (_n_cross(nx, ny, v) for v in (b_vec, a_vec, pw - p3))
+        det_e = -_dot_rows(a_vec, nb)  # n . (A x B) = A . (B x n)
+        # singular within rounding (LAPACK's exact zero pivot): no answer, inf rows
+        self.singular = ((np.abs(den1) <= SINGULAR_TOLERANCE * size)
+                         | (np.abs(det_w) <= SINGULAR_TOLERANCE)
+                         | (np.abs(det_e) <= SINGULAR_TOLERANCE * size * size))  # fmt: skip
+        planar = np.stack([_n_cross(nx, ny, nb), _n_cross(nx, ny, na)])  # n x (n x B), A
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.inv_den1 = 1.0 / den1
+            wrist *= 1.0 / det_w
+            planar[0] *= -1.0 / det_e  # h_1 = n x (B x n) / E
+            planar[1] *= 1.0 / det_e  # h_2 = n x (n x A) / E
+        self.wrist, self.planar, self.k3 = wrist, planar, k3
+        self.r = pw - origins[:, 6]  # P - p_TCP
+
+    def solve(self, b_rows: FloatArray) -> FloatArray:
+        """``J^-1 b`` (6, N) for ``b = [v; w]`` (6, N)."""
+        out = np.empty(b_rows.shape)
+        w = b_rows[3:]
+        v_p = cross_rows(w, self.r)
+        v_p += b_rows[:3]
+        nx, ny = self.n
+        q1 = out[0]
+        np.multiply(nx, v_p[0], out=q1)
+        q1 += ny * v_p[1]
+        q1 *= self.inv_den1
+        w_z = w[2] - q1  # w - z_0 q'_1
+        wrist = self.wrist
+        s5_6 = wrist[:, 0] * w[0]  # (s, q'_5, q'_6)
+        s5_6 += wrist[:, 1] * w[1]
+        s5_6 += wrist[:, 2] * w_z
+        s = s5_6[0]
+        out[4:] = s5_6[1:]
+        # v_P - z_0 x P q'_1 - k3 s, z_0 x P = (-P_y, P_x, 0)
+        v_p -= self.k3 * s
+        v_p[0] += self.pw[1] * q1
+        v_p[1] -= self.pw[0] * q1
+        planar = self.planar
+        q23 = planar[:, 0] * v_p[0]
+        q23 += planar[:, 1] * v_p[1]
+        q23 += planar[:, 2] * v_p[2]
+        out[1:3] = q23
+        np.subtract(s, q23[0], out=out[3])
+        out[3] -= q23[1]
+        if np.any(self.singular):
+            out[:, self.singular] = np.inf
+        return out
+
+
+def _n_cross(nx: FloatArray, ny: FloatArray, v: FloatArray) -> FloatArray:
+    """``n x v`` (3, N) for ``n = (n_x, n_y, 0)`` and ``v`` (3, N)."""
+    out = np.empty(v.shape)
+    np.multiply(ny, v[2], out=out[0])
+    np.multiply(nx, v[2], out=out[1])
+    np.negative(out[1], out=out[1])
+    np.subtract(nx * v[1], ny * v[0], out=out[2])
+    return out
 
 
 def _dot_rows(a: FloatArray, b: FloatArray) -> FloatArray:
     """Dot products of component-major vectors (3, ...) -> (...)."""
     out: FloatArray = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-    return out
-
-
-def _ur_inverse(
-    jt: FloatArray, origins: FloatArray, size: float
-) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """``J^-1`` (6, 6, N) of an arm with the nominal UR structure in closed form, and a mask
-    (N,) of the samples where it does not exist (exactly singular: their rows become inf);
-    ``size`` (m) scales the tolerance of the determinants with lengths.
-
-    The axes of joints 2-4 are one direction ``n`` and the axes of joints 5 and 6 meet at
-    ``P = p_5``, so at ``P`` (``v_P = v + w x (P - p_TCP)``):
-
-    * ``n . v_P = n . (z_0 x (P - p_0)) q'_1`` (joints 2-6 move P normal to ``n`` or not at
-      all): ``q'_1``, zero at the shoulder singularity;
-    * ``w - z_0 q'_1 = n s + z_4 q'_5 + z_5 q'_6`` with ``s = q'_2 + q'_3 + q'_4``: a 3x3
-      system by Cramer's rule, ``D = n . (z_4 x z_5)`` zero at the wrist singularity;
-    * ``v_P - z_0 x (P - p_0) q'_1 - n x (P - p_3) s = n x (A q'_2 + B q'_3)`` with
-      ``A = p_3 - p_1``, ``B = p_3 - p_2`` normal to ``n``: the planar 2x2 system,
-      ``E = n . (A x B)`` zero at the elbow singularity; ``q'_4 = s - q'_2 - q'_3``.
-
-    Every unknown is a linear functional of ``[v; w]``; the rows of ``J^-1`` are those."""
-    z0, n, z4, z5 = jt[3:, 0], jt[3:, 1], jt[3:, 4], jt[3:, 5]
-    p0, p1, p2, p3, pw, tcp = (origins[:, i] for i in range(7) if i != 4)
-    a_vec, b_vec = p3 - p1, p3 - p2
-    lhs = np.stack([z0, z4, z5, n, n, n, n], axis=1)
-    rhs = np.stack([pw - p0, z5, n, z4, b_vec, a_vec, pw - p3], axis=1)
-    c0, z45, z5n, nz4, nb, na, k3 = np.moveaxis(cross_rows(lhs, rhs), 1, 0)
-    den1 = _dot_rows(n, c0)
-    det_w = _dot_rows(n, z45)
-    det_e = -_dot_rows(a_vec, nb)  # n . (A x B) = A . (B x n)
-    # singular within rounding (LAPACK's exact zero pivot): no answer, inf rows
-    singular = ((np.abs(den1) <= SINGULAR_TOLERANCE * size)
-                | (np.abs(det_w) <= SINGULAR_TOLERANCE)
-                | (np.abs(det_e) <= SINGULAR_TOLERANCE * size * size))  # fmt: skip
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g0 = n / den1
-        m_s, m_4, m_5 = z45 / det_w, z5n / det_w, nz4 / det_w
-        h1, h2 = (
-            np.moveaxis(cross_rows(np.stack([n, n], axis=1), np.stack([-nb, na], axis=1)), 1, 0)
-            / det_e
-        )  # n x (B x n) / E, n x (n x A) / E
-    r = pw - tcp
-    rg0, rh1, rh2 = np.moveaxis(cross_rows(r[:, None], np.stack([g0, h1, h2], axis=1)), 1, 0)
-    inv = np.empty((6, 6) + n.shape[1:])
-    inv[0, :3], inv[0, 3:] = g0, rg0  # q'_1 = v_P . g0
-    # w' . m = w . m - (z0 . m) q'_1, for s, q'_5, q'_6
-    rows_w = []
-    for m in (m_s, m_4, m_5):
-        c = _dot_rows(z0, m)
-        row = np.empty_like(inv[0])
-        np.multiply(-c, inv[0], out=row)
-        row[3:] += m
-        rows_w.append(row)
-    row_s = rows_w[0]
-    inv[4], inv[5] = rows_w[1], rows_w[2]
-    # v' . h = v_P . h - (c0 . h) q'_1 - (k3 . h) s, for q'_2 and q'_3
-    for i, (h, rh) in enumerate(((h1, rh1), (h2, rh2)), start=1):
-        inv[i, :3], inv[i, 3:] = h, rh
-        inv[i] -= _dot_rows(c0, h) * inv[0] + _dot_rows(k3, h) * row_s
-    inv[3] = row_s - inv[1] - inv[2]
-    return inv, singular
-
-
-def _apply(inverse: tuple[FloatArray, NDArray[np.bool_]], b_rows: FloatArray) -> FloatArray:
-    """``J^-1 b`` (6, N) for ``b`` (6, N); exactly singular samples inf (as :func:`_solve`)."""
-    inv, singular = inverse
-    out: FloatArray = np.einsum("ijn,jn->in", inv, b_rows)
-    if np.any(singular):
-        out[:, singular] = np.inf
     return out
 
 

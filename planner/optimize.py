@@ -31,10 +31,11 @@ from numpy.typing import NDArray
 
 from .bounds import MAX_DURATION_S
 from .feasibility import POWERS, UnitRatios, sorted_unique, span_velocity_peaks, unit_ratios
+from .hermite import rest_samples
 from .ik import Branch
 from .limits import Limits
 from .lp import solve_lp_sparse
-from .path import PathProblem, PathSamples, sample_parameters
+from .path import JointRows, PathProblem, PathSamples, sample_parameters
 from .spans import SpanRatios, span_intervals, span_unit_ratios
 
 FloatArray = NDArray[np.float64]
@@ -622,13 +623,14 @@ def ga_verdicts(evaluate: Evaluator, branch: Branch, intervals_s: FloatArray) ->
     """Feasible or not (P,) for interval vectors (P, n-1) s in ``branch``: exactly
     ``evaluate(intervals / sums, [branch]).min_duration() <= sums``, decided in two stages.
 
-    In ``exact`` mode the pose-space spline of every vector is sampled once and its Cartesian
-    rows (:data:`CARTESIAN_STAGE`, no IK) give a least duration ``t_cart``: the least duration
-    over all rows is at least that, so a vector with ``t_cart > sum`` is infeasible whatever
-    its joint rows are. Only the others get the IK, the joint rates and the other rows, on
-    the same samples (the spline is not recomputed), and the larger of the two least
-    durations (the maximum over all rows, as :meth:`UnitRatios.min_duration`). The verdicts
-    are the whole evaluation's, each vector counts as one evaluation; ``hull`` mode
+    In ``exact`` mode the pose-space spline of every vector is sampled once (a cubic ``rest``
+    spline in its Hermite form, :mod:`planner.hermite`, the same samples to rounding) and its
+    Cartesian rows (:data:`CARTESIAN_STAGE`, no IK) give a least duration ``t_cart``: the
+    least duration over all rows is at least that, so a vector with ``t_cart > sum`` is
+    infeasible whatever its joint rows are. Only the others get the IK, the joint rates and
+    the other rows, on the same samples (the spline is not recomputed), and the larger of the
+    two least durations (the maximum over all rows, as :meth:`UnitRatios.min_duration`). The
+    verdicts are the whole evaluation's, each vector counts as one evaluation; ``hull`` mode
     evaluates everything at once.
     """
     sums = intervals_s.sum(axis=1)
@@ -636,28 +638,39 @@ def ga_verdicts(evaluate: Evaluator, branch: Branch, intervals_s: FloatArray) ->
     if evaluate.mode != "exact":
         return np.asarray(evaluate(ratios, [branch]).min_duration() <= sums)
     problem, limits = evaluate.problem, evaluate.limits
-    knots, ctrl, bp = problem.spline(ratios)
-    u = sample_parameters(bp, evaluate.per_span)
-    derivs = problem.pose_derivatives(knots, ctrl, u)
+    plain = (
+        limits.safety is None and limits.cartesian_jerk is None and limits.joint_jerk_rad_s3 is None
+    )
+    if plain and problem.is_rest_cubic and not problem.with_jerk:
+        # the spline's Hermite form (planner.hermite): no control points needed
+        knots, key_u, bp = problem.knots_and_keys(ratios)
+        u = sample_parameters(bp, evaluate.per_span)
+        derivs: Sequence[FloatArray] = rest_samples(key_u, problem.key_points, evaluate.per_span)
+    else:  # (the control points: the joint stage of other limits takes whole PathSamples)
+        knots, ctrl, bp = problem.spline(ratios)
+        u = sample_parameters(bp, evaluate.per_span)
+        derivs = problem.pose_derivatives(knots, ctrl, u)
     t_cart = _cartesian_least_duration(problem, u, knots, derivs, limits)
     feasible = np.zeros(sums.shape, dtype=bool)
     evaluate.evaluations += sums.size
     rest = np.flatnonzero(~(t_cart > sums))
     group = max(1, EVALUATION_CHUNK_SAMPLES // u.shape[1])
-    plain = (
-        limits.safety is None and limits.cartesian_jerk is None and limits.joint_jerk_rad_s3 is None
-    )
     for lo in range(0, rest.size, group):
         idx = rest[lo : lo + group]
         whole = idx.size == sums.size  # every vector passed: no gathers
-        samples = problem.evaluate(
-            knots if whole else knots[idx], ctrl if whole else ctrl[idx],
-            u if whole else u[idx], [branch] * idx.size, evaluate.q_reference, paired=True,
-            derivs=derivs if whole else [d[idx] for d in derivs],
-        )  # fmt: skip
+        part = derivs if whole else [d[idx] for d in derivs]
         if plain:  # the three joint rows only: their maxima, without where they are
-            t_joint = _joint_least_duration(problem, samples, limits)
+            joints = problem.joint_rows(
+                part[0], part[1], part[2], [branch] * idx.size, evaluate.q_reference,
+                paired=True,
+            )  # fmt: skip
+            t_joint = _joint_least_duration(problem, u if whole else u[idx], joints, limits)
         else:
+            samples = problem.evaluate(
+                knots if whole else knots[idx], ctrl if whole else ctrl[idx],
+                u if whole else u[idx], [branch] * idx.size, evaluate.q_reference, paired=True,
+                derivs=part,
+            )  # fmt: skip
             joint = unit_ratios(problem, samples, limits, evaluate.mode, cartesian=False)
             t_joint = joint.min_duration()
         feasible[idx] = np.maximum(t_cart[idx], t_joint) <= sums[idx]
@@ -706,17 +719,35 @@ def _cartesian_least_duration(
     return _least_from(worst, pose.shape[:1])
 
 
-def _joint_least_duration(problem: PathProblem, samples: PathSamples, limits: Limits) -> FloatArray:
+def _joint_least_duration(
+    problem: PathProblem, u: FloatArray, joints: JointRows, limits: Limits
+) -> FloatArray:
     """Least duration (batch,) s over the joint rows of :func:`planner.feasibility.unit_ratios`
-    (position, velocity, acceleration; no jerk or safety limits), inf for invalid paths."""
+    (position, velocity, acceleration; no jerk or safety limits) of the joints of paths
+    sampled at ``u`` (batch, S) (:meth:`PathProblem.joint_rows`), inf for invalid paths (as
+    :meth:`PathProblem.evaluate` decides them)."""
     lo, hi = problem.robot.joint_min, problem.robot.joint_max
     centre, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
+    shape = joints.q.shape
     worst = {
-        "joint_position": _worst(np.abs(samples.q - centre) / half),
-        "joint_velocity": _worst(np.abs(samples.q_d) / limits.joint_velocity_rad_s),
-        "joint_acceleration": _worst(np.abs(samples.q_dd) / limits.joint_acceleration_rad_s2),
+        "joint_position": _worst_rows(
+            np.abs(joints.q - centre[:, None, None]) / half[:, None, None]
+        ),
+        "joint_velocity": _worst_rows(
+            np.abs(joints.q_d.reshape(shape)) / limits.joint_velocity_rad_s[:, None, None]
+        ),
+        "joint_acceleration": _worst_rows(
+            np.abs(joints.q_dd.reshape(shape)) / limits.joint_acceleration_rad_s2[:, None, None]
+        ),
     }
-    return np.where(samples.valid, _least_from(worst, samples.valid.shape), np.inf)
+    valid = np.logical_and.reduce(problem.validity_rows(u, joints))
+    return np.where(valid, _least_from(worst, valid.shape), np.inf)
+
+
+def _worst_rows(per_sample: FloatArray) -> FloatArray:
+    """:func:`_worst` of component-major ratios (axes, batch, S) -> (batch,)."""
+    worst = np.max(per_sample, axis=(0, 2))
+    return np.where(np.isnan(worst), np.inf, worst)
 
 
 def optimize_ga(

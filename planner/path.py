@@ -204,6 +204,13 @@ class PathProblem:
                 f"extra knots per interval must be 0-{MAX_EXTRA_KNOTS}, got {self.extra_knots}"
             )
 
+    @property
+    def is_rest_cubic(self) -> bool:
+        """Whether the spline is the cubic C2 spline through the key points with zero end
+        slopes and no other knots (degree 3, no extra knots, ``rest``), whose samples
+        :func:`planner.hermite.rest_samples` gives in Hermite form."""
+        return self.degree == 3 and self.extra_knots == 0 and self.end_condition == "rest"
+
     def knots_and_keys(self, ratios: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Knots (batch, m), key parameters (batch, n) and breakpoints (batch, b) for ratios."""
         key_u, bp = breakpoints_from_ratios(
@@ -320,53 +327,20 @@ class PathProblem:
         if derivs is None:
             derivs = self.pose_derivatives(knots, ctrl, u)
         pose, pose_d, pose_dd = derivs[:3]
-        flags = np.array([[b.shoulder, b.wrist, b.elbow] for b in branches], dtype=float)
-        if paired:
-            if len(branches) != u.shape[0]:
-                raise PlannerError(f"{len(branches)} branches paired with {u.shape[0]} paths")
-            nb = 1
-            flags = flags[:, None, :]
-        else:
-            nb = len(branches)
-            flags = np.repeat(flags, u.shape[0], axis=0)[:, None, :]  # (nb*batch, 1, 3)
+        joints = self.joint_rows(pose, pose_d, pose_dd, branches, q_reference, paired=paired)
+        nb = joints.q.shape[1] // u.shape[0]
 
         def tile(a: FloatArray) -> FloatArray:
             return np.concatenate([a] * nb, axis=0) if nb > 1 else a
 
-        # branch-independent (once per path): TCP orientation and position, twist and rate,
-        # component-major (components, batch * S); then every branch's IK and joint rates
-        batch, n_s = u.shape
-        rows = [np.ascontiguousarray(d.reshape(-1, 6).T) for d in (pose, pose_d, pose_dd)]
-        w, w_d = angular_rates_rows(self.rotation, rows[0][3:], rows[1][3:], rows[2][3:])
-        twist = np.concatenate([rows[1][:3], w])
-        acc = np.concatenate([rows[2][:3], w_d])
-        twist, acc = np.tile(twist, nb), np.tile(acc, nb)
-        flag_rows = np.repeat(flags[:, 0, :], n_s, axis=0).T  # (3, nb * batch * S)
-        if self.robot.has_ur_structure:
-            rot = np.tile(matrix_rows(self.rotation, rows[0][3:]), nb)
-            q_rows = ik_rows(self.robot, rot, np.tile(rows[0][:3], nb), *flag_rows)
-        else:  # a calibrated arm: the refined IK of 4x4 poses
-            tf = tile(self.flange_transforms(pose))
-            q_4x4 = ik_flags(self.robot, tf, flags[..., 0], flags[..., 1], flags[..., 2])
-            q_rows = np.ascontiguousarray(q_4x4.reshape(-1, 6).T)
-        q_rows = q_rows.reshape(6, nb * batch, n_s)
-        missing = np.isnan(q_rows)
-        q_rows = _unwrap_ik(np.where(missing, 0.0, q_rows))
-        ref = np.zeros(6) if q_reference is None else np.asarray(q_reference, dtype=float)
-        q_rows = q_rows + 2.0 * np.pi * np.round(
-            (ref[:, None, None] - q_rows[..., :1]) / (2.0 * np.pi)
-        )
-        q_safe = np.where(missing, REGULAR_CONFIGURATION_RAD[:, None, None], q_rows)
-        q_rows = np.where(missing, np.nan, q_rows)
         with np.errstate(all="ignore"):
-            qd_rows, qdd_rows = joint_rates_rows(self.robot, q_safe.reshape(6, -1), twist, acc)
             q, q_d, q_dd = (
-                np.ascontiguousarray(r.reshape(6, nb * batch, n_s).transpose(1, 2, 0))
-                for r in (q_rows, qd_rows, qdd_rows)
+                np.ascontiguousarray(r.reshape(joints.q.shape).transpose(1, 2, 0))
+                for r in (joints.q, joints.q_d, joints.q_dd)
             )
             pose_ddd = q_ddd = None
             if self.with_jerk:
-                q_safe_std = np.ascontiguousarray(q_safe.transpose(1, 2, 0))
+                q_safe_std = np.ascontiguousarray(joints.q_safe.transpose(1, 2, 0))
                 frames = frame_chain(self.robot, q_safe_std)
                 jac = jacobian_from_frames(frames)
                 pose_ddd = derivs[3]
@@ -375,7 +349,8 @@ class PathProblem:
                     jac, frames, np.nan_to_num(q_d), np.nan_to_num(q_dd), tile(twist_jerk)
                 )
                 pose_ddd = tile(pose_ddd)
-        valid, reason = self._validity(tile(u), q, q_d)
+        finite_q, finite_d, continuous = self.validity_rows(tile(u), joints)
+        valid = finite_q & finite_d & continuous
         return PathSamples(
             tile(u),
             tile(pose),
@@ -387,34 +362,130 @@ class PathProblem:
             tile(ctrl),
             tile(knots),
             valid,
-            reason,
+            _reasons(finite_q, finite_d, continuous),
             pose_ddd,
             q_ddd,
         )
 
-    def _validity(
-        self, u: FloatArray, q: FloatArray, q_d: FloatArray
-    ) -> tuple[NDArray[np.bool_], tuple[str, ...]]:
-        finite_q = np.all(np.isfinite(q), axis=(-1, -2))
-        finite_d = np.all(np.isfinite(q_d), axis=(-1, -2))
-        du = np.diff(u, axis=-1)[..., None]
+    def joint_rows(
+        self,
+        pose: FloatArray,
+        pose_d: FloatArray,
+        pose_dd: FloatArray,
+        branches: Sequence[Branch],
+        q_reference: ArrayLike | None = None,
+        *,
+        paired: bool = False,
+    ) -> JointRows:
+        """The joints and their derivatives of pose samples (batch, S, 6) (orders 0-2) in
+        each branch (branch-major), or with ``paired`` path ``i`` in ``branches[i]`` only,
+        component-major (:class:`JointRows`): what :meth:`evaluate` returns, before the
+        samples are laid out per path."""
+        flags = np.array([[b.shoulder, b.wrist, b.elbow] for b in branches], dtype=float)
+        batch, n_s = pose.shape[:2]
+        if paired:
+            if len(branches) != batch:
+                raise PlannerError(f"{len(branches)} branches paired with {batch} paths")
+            nb = 1
+        else:
+            nb = len(branches)
+            flags = np.repeat(flags, batch, axis=0)  # (nb*batch, 3)
+        # branch-independent (once per path): TCP orientation and position, twist and rate,
+        # component-major (components, batch * S); then every branch's IK and joint rates
+        rows = [np.ascontiguousarray(d.reshape(-1, 6).T) for d in (pose, pose_d, pose_dd)]
+        w, w_d = angular_rates_rows(self.rotation, rows[0][3:], rows[1][3:], rows[2][3:])
+        twist = np.concatenate([rows[1][:3], w])
+        acc = np.concatenate([rows[2][:3], w_d])
+        if nb > 1:
+            twist, acc = np.tile(twist, nb), np.tile(acc, nb)
+        flag_rows = np.repeat(flags, n_s, axis=0).T  # (3, nb * batch * S)
+        ik_trig: FloatArray | None = None
+        if self.robot.has_ur_structure:
+            rot, pos = matrix_rows(self.rotation, rows[0][3:]), rows[0][:3]
+            if nb > 1:
+                rot, pos = np.tile(rot, nb), np.tile(pos, nb)
+            ik_trig = np.empty((2, 6, rot.shape[-1]))
+            sh, wr, el = flag_rows
+            q_rows = ik_rows(self.robot, rot, pos, sh, wr, el, trig=ik_trig)
+        else:  # a calibrated arm: the refined IK of 4x4 poses
+            tf = self.flange_transforms(pose)
+            tf = np.concatenate([tf] * nb, axis=0) if nb > 1 else tf
+            f = flags[:, None, :]
+            q_4x4 = ik_flags(self.robot, tf, f[..., 0], f[..., 1], f[..., 2])
+            q_rows = np.ascontiguousarray(q_4x4.reshape(-1, 6).T)
+        q_rows = q_rows.reshape(6, nb * batch, n_s)
+        missing = np.isnan(q_rows)
+        q_rows = _unwrap_ik(np.where(missing, 0.0, q_rows))
+        ref = np.zeros(6) if q_reference is None else np.asarray(q_reference, dtype=float)
+        q_rows = q_rows + 2.0 * np.pi * np.round(
+            (ref[:, None, None] - q_rows[..., :1]) / (2.0 * np.pi)
+        )
+        q_safe = np.where(missing, REGULAR_CONFIGURATION_RAD[:, None, None], q_rows)
+        q_rows = np.where(missing, np.nan, q_rows)
+        trig: tuple[FloatArray, FloatArray] | None = None
+        if ik_trig is not None:  # the regular configuration's where the IK found none
+            flat = missing.reshape(6, -1)
+            trig = (np.where(flat, _REGULAR_COS[:, None], ik_trig[0]),
+                    np.where(flat, _REGULAR_SIN[:, None], ik_trig[1]))  # fmt: skip
         with np.errstate(all="ignore"):
-            step_error = np.abs(
-                np.diff(q, axis=-2) - 0.5 * du * (q_d[..., 1:, :] + q_d[..., :-1, :])
+            qd_rows, qdd_rows = joint_rates_rows(
+                self.robot, q_safe.reshape(6, -1), twist, acc, trig
             )
-            continuous = np.nanmax(step_error, axis=(-1, -2)) < CONTINUITY_TOLERANCE_RAD
-        valid = finite_q & finite_d & continuous
-        reasons = []
-        for fq, fd, c in zip(finite_q, finite_d, continuous, strict=True):
-            if not fq:
-                reasons.append("the path leaves the reachable workspace of this IK branch")
-            elif not fd:
-                reasons.append("the path passes through a singularity")
-            elif not c:
-                reasons.append("the IK branch is not continuous along the path (singularity)")
-            else:
-                reasons.append("")
-        return valid, tuple(reasons)
+        return JointRows(q_rows, qd_rows, qdd_rows, q_safe)
+
+    def validity_rows(
+        self, u: FloatArray, joints: JointRows
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+        """Per path (batch,): every joint found, every rate finite, and the branch continuous
+        (each joint step within :data:`CONTINUITY_TOLERANCE_RAD` of its trapezoidal estimate
+        from ``q'``), for parameters ``u`` (batch, S) and their :meth:`joint_rows`."""
+        q = joints.q
+        q_d = joints.q_d.reshape(q.shape)
+        finite_q = np.all(np.isfinite(q), axis=(0, 2))
+        finite_d = np.all(np.isfinite(q_d), axis=(0, 2))
+        du = np.diff(u, axis=-1)
+        with np.errstate(all="ignore"):
+            step_error = np.abs(np.diff(q, axis=-1) - 0.5 * du * (q_d[..., 1:] + q_d[..., :-1]))
+            continuous = np.nanmax(step_error, axis=(0, 2)) < CONTINUITY_TOLERANCE_RAD
+        return finite_q, finite_d, continuous
+
+
+@dataclass(frozen=True)
+class JointRows:
+    """Joints and their derivatives of a batch of sampled paths, component-major.
+
+    Attributes:
+        q: joints (6, batch, S) rad; NaN where IK failed.
+        q_d, q_dd: first and second derivatives (6, batch * S) per unit parameter.
+        q_safe: ``q`` with :data:`REGULAR_CONFIGURATION_RAD` where IK failed (6, batch, S).
+    """
+
+    q: FloatArray
+    q_d: FloatArray
+    q_dd: FloatArray
+    q_safe: FloatArray
+
+
+#: Cosines and sines of :data:`REGULAR_CONFIGURATION_RAD`.
+_REGULAR_COS = np.cos(REGULAR_CONFIGURATION_RAD)
+_REGULAR_SIN = np.sin(REGULAR_CONFIGURATION_RAD)
+
+
+def _reasons(
+    finite_q: NDArray[np.bool_], finite_d: NDArray[np.bool_], continuous: NDArray[np.bool_]
+) -> tuple[str, ...]:
+    """Why each path is invalid ("" when valid)."""
+    reasons = []
+    for fq, fd, c in zip(finite_q, finite_d, continuous, strict=True):
+        if not fq:
+            reasons.append("the path leaves the reachable workspace of this IK branch")
+        elif not fd:
+            reasons.append("the path passes through a singularity")
+        elif not c:
+            reasons.append("the IK branch is not continuous along the path (singularity)")
+        else:
+            reasons.append("")
+    return tuple(reasons)
 
 
 def _mv(m: FloatArray, v: FloatArray) -> FloatArray:

@@ -1,0 +1,135 @@
+"""The GA's cheaper per-sample kernel (issue 13) against the general formulations.
+
+The Hermite form of the cubic ``rest`` spline against the B-spline solve and Cox-de Boor
+evaluation; the UR frame chain written on its plane against the generic DH chain; the IK's
+cosines and sines against those of its angles; the closed-form ``J^-1`` at exact
+singularities; the joint stage in component-major rows against :meth:`PathProblem.evaluate`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.hermite import rest_samples
+from planner.ik import ALL_BRANCHES, ik_rows
+from planner.joint_rates import chain_axes_origins, joint_rates_rows, ur_chain
+from planner.kinematics import jacobian
+from planner.path import PathProblem, problem_for_scenario, sample_parameters
+from planner.robot import ROBOTS, UR5
+from planner.scenario import load_scenario
+
+TOOL = (0.01, -0.02, 0.15, 0.1, -0.2, 0.3)
+
+
+@pytest.mark.parametrize("n_keys", [2, 3, 6, 40])
+def test_rest_samples_equal_the_b_spline(n_keys: int) -> None:
+    """Random key points and ratios (spans 100x apart included): position, velocity and
+    acceleration at the search samples equal the B-spline's to 1e-12 of each order's size."""
+    rng = np.random.default_rng(21 + n_keys)
+    keys = np.cumsum(rng.normal(0.0, 0.2, size=(n_keys, 6)), axis=0)
+    problem = PathProblem(UR5, "rotvec", keys)
+    assert problem.is_rest_cubic
+    ratios = rng.uniform(0.01, 1.0, size=(25, n_keys - 1))
+    ratios /= ratios.sum(axis=1, keepdims=True)
+    for per_span in (1, 8, 12):
+        knots, ctrl, bp = problem.spline(ratios)
+        _, key_u, _ = problem.knots_and_keys(ratios)
+        ref = problem.pose_derivatives(knots, ctrl, sample_parameters(bp, per_span))
+        got = rest_samples(key_u, keys, per_span)
+        for r, g in zip(ref, got, strict=True):
+            assert g.shape == r.shape
+            scale = np.max(np.abs(r), axis=1, keepdims=True)  # per path and axis
+            floor = max(1e-3 * np.max(np.abs(r)), 1e-3)  # (zero end velocities: rounding)
+            assert np.max(np.abs(g - r) / np.maximum(scale, floor)) < 1e-12
+
+
+def test_other_splines_are_not_rest_cubic() -> None:
+    keys = load_scenario("paper").key_poses
+    assert not PathProblem(UR5, "rotvec", keys, end_condition="rest-smooth").is_rest_cubic
+    assert not PathProblem(UR5, "rotvec", keys, degree=5).is_rest_cubic
+    assert not PathProblem(UR5, "rotvec", keys, extra_knots=1).is_rest_cubic
+
+
+@pytest.mark.parametrize("robot", [UR5, ROBOTS["ur10e"].with_tcp(TOOL)], ids=["ur5", "ur10e+tool"])
+def test_ur_chain_equals_the_generic_chain(robot) -> None:  # type: ignore[no-untyped-def]
+    q = np.random.default_rng(22).uniform(-2 * np.pi, 2 * np.pi, size=(6, 300))
+    jt_ref, origins_ref = chain_axes_origins(robot, q)
+    jt, origins = ur_chain(robot, np.cos(q), np.sin(q))
+    assert np.max(np.abs(jt[3:] - jt_ref[3:])) < 1e-14  # the joint axes
+    assert np.max(np.abs(origins - origins_ref)) < 1e-14  # metres
+
+
+@pytest.mark.parametrize("robot", [UR5, UR5.with_tcp(TOOL)], ids=["ur5", "ur5+tool"])
+def test_ik_cosines_and_sines_are_the_angles(robot) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(23)
+    q = rng.uniform(-np.pi, np.pi, size=(400, 6))
+    from planner.kinematics import forward_kinematics
+
+    tcp = forward_kinematics(robot, q)
+    rot = np.ascontiguousarray(np.moveaxis(tcp[:, :3, :3], 0, -1))
+    pos = np.ascontiguousarray(tcp[:, :3, 3].T)
+    for b in ALL_BRANCHES:
+        trig = np.empty((2, 6, q.shape[0]))
+        sol = ik_rows(robot, rot, pos, b.shoulder, b.wrist, b.elbow, trig=trig)
+        found = np.all(np.isfinite(sol), axis=0)
+        assert found.sum() > 100
+        assert np.max(np.abs(trig[0][:, found] - np.cos(sol[:, found]))) < 1e-12
+        assert np.max(np.abs(trig[1][:, found] - np.sin(sol[:, found]))) < 1e-12
+        # the same rates whether the chain takes the IK's cosines or its own
+        twist = rng.uniform(-1.0, 1.0, size=(6, int(found.sum())))
+        rate = rng.uniform(-1.0, 1.0, size=twist.shape)
+        own = joint_rates_rows(robot, sol[:, found], twist, rate)
+        given = joint_rates_rows(robot, sol[:, found], twist, rate, (trig[0][:, found],
+                                                                   trig[1][:, found]))  # fmt: skip
+        regular = np.linalg.cond(jacobian(robot, sol[:, found].T)) < 1e4
+        for a, g in zip(own, given, strict=True):
+            assert np.max(np.abs(a - g)[:, regular] / (1.0 + np.abs(a[:, regular]))) < 1e-9
+
+
+def test_closed_form_rates_are_inf_at_each_exact_singularity() -> None:
+    """Shoulder (wrist centre on the base axis), wrist (q5 = 0) and elbow (q3 = 0): the
+    determinant of that block is exactly zero in floating point, the rates inf; a regular
+    configuration beside them keeps finite rates."""
+    q = np.array(
+        [
+            [0.3, -1.0, 1.2, -0.4, 0.0, 0.7],  # wrist: axes 4 and 6 parallel
+            [0.3, -1.0, 0.0, -0.4, 1.0, 0.7],  # elbow: arm stretched
+            [0.0, -1.2, 1.5, -1.8, -1.5, 0.0],  # regular
+        ]
+    ).T
+    cos_q, sin_q = np.cos(q), np.sin(q)
+    sin_q[4, 0] = 0.0  # sin(q5) = 0 exactly
+    cos_q[4, 0] = 1.0
+    sin_q[2, 1] = 0.0
+    cos_q[2, 1] = 1.0
+    ones = np.ones((6, 3))
+    q_d, q_dd = joint_rates_rows(UR5, q, ones, ones, (cos_q, sin_q))
+    assert not np.any(np.isfinite(q_d[:, :2])) and not np.any(np.isfinite(q_dd[:, :2]))
+    assert np.all(np.isfinite(q_d[:, 2])) and np.all(np.isfinite(q_dd[:, 2]))
+
+
+@pytest.mark.parametrize("scenario", ["paper", "paper-tool"])
+def test_joint_rows_are_the_evaluated_samples(scenario: str) -> None:
+    """Every IK branch: the component-major joint stage the GA uses holds the very floats of
+    :meth:`PathProblem.evaluate`, and its validity is the samples' ``valid``."""
+    sc = load_scenario(scenario)
+    problem = problem_for_scenario(sc)
+    rng = np.random.default_rng(24)
+    ratios = rng.uniform(0.3, 3.0, size=(5, sc.key_poses.shape[0] - 1))
+    ratios /= ratios.sum(axis=1, keepdims=True)
+    knots, ctrl, bp = problem.spline(ratios)
+    u = sample_parameters(bp, 8)
+    derivs = problem.pose_derivatives(knots, ctrl, u)
+    branches = [b for b in ALL_BRANCHES for _ in range(ratios.shape[0])]
+    tile = [np.concatenate([d] * 8) for d in (knots, ctrl, u, *derivs)]
+    samples = problem.evaluate(*tile[:3], branches, sc.start_configuration_rad, paired=True,
+                               derivs=tile[3:])  # fmt: skip
+    joints = problem.joint_rows(*tile[3:], branches, sc.start_configuration_rad, paired=True)
+    shape = joints.q.shape
+    assert np.array_equal(samples.q, joints.q.transpose(1, 2, 0), equal_nan=True)
+    assert np.array_equal(
+        samples.q_dd, joints.q_dd.reshape(shape).transpose(1, 2, 0), equal_nan=True
+    )
+    valid = np.logical_and.reduce(problem.validity_rows(tile[2], joints))
+    assert np.array_equal(valid, samples.valid)
