@@ -328,6 +328,21 @@ def span_velocity_peaks(
     return pk, pk_u
 
 
+def span_velocity_peak_max(
+    ub: FloatArray, d1: FloatArray, d2: FloatArray, limits: Limits
+) -> FloatArray:
+    """The largest ratio (batch, 6) of :func:`span_velocity_peaks`, without its parameter
+    (the same floats; NaN where any is NaN)."""
+    a, b = d2[:, :-1, :], d2[:, 1:, :]
+    crosses = (a * b) < 0.0
+    with np.errstate(all="ignore"):
+        frac = np.where(crosses, a / (a - b), 0.0)
+    span = (ub[:, 1:] - ub[:, :-1])[..., None]
+    peak = np.abs(d1[:, :-1, :] + 0.5 * frac * span * a) / limits.cartesian_velocity
+    out: FloatArray = np.max(np.where(crosses, peak, 0.0), axis=-2)
+    return out
+
+
 def _hull(problem: PathProblem, samples: PathSamples, limits: Limits, values, where, put) -> None:  # type: ignore[no-untyped-def]
     p = problem.degree
     ctrl = samples.control_points

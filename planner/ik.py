@@ -15,6 +15,7 @@ Unreachable poses yield NaN rows; :func:`ik_nearest` raises instead.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -275,10 +276,10 @@ def ik_rows(
     # problem lives in frame 1's x-y plane
     r5 = _dh_rotation(cos5, s5, alpha[4])
     r6 = _dh_rotation(c6, s6, alpha[5])
-    p5 = (robot.a[4] * cos5, robot.a[4] * s5, d5)
-    p6 = (robot.a[5] * c6, robot.a[5] * s6, d6)
+    p5 = (_times(cos5, robot.a_m[4]), _times(s5, robot.a_m[4]), d5)
+    p6 = (_times(c6, robot.a_m[5]), _times(s6, robot.a_m[5]), d6)
     r5t_p5 = _mat_t_vec(r5, p5)
-    u56 = _mat_t_vec(r6, tuple(r5t_p5[k] + p6[k] for k in range(3)))  # R56^T p56
+    u56 = _mat_t_vec(r6, tuple(_plus(r5t_p5[k], p6[k]) for k in range(3)))  # R56^T p56
     e56 = _mat_t_vec(r6, r5[0])  # R56^T e_x: the first row of R5 R6
     rows = [r[i] for i in range(3)]
     w = [p[i] - _dot(rows[i], u56) - (d1 if i == 2 else 0.0) for i in range(3)]
@@ -327,33 +328,58 @@ _Entry = FloatArray | float
 
 
 def _dh_rotation(c: FloatArray, s: FloatArray, alpha: float) -> tuple[tuple[_Entry, ...], ...]:
-    """Rows of ``Rz(theta) Rx(alpha)`` from cos and sin of theta (arrays), alpha a number."""
-    ca, sa = float(np.cos(alpha)), float(np.sin(alpha))
-    return ((c, -s * ca, s * sa), (s, c * ca, -c * sa), (0.0, sa, ca))
+    """Rows of ``Rz(theta) Rx(alpha)`` from cos and sin of theta (arrays), alpha a number.
+
+    A twist's cosine or sine below 1e-15 is an exact zero (cos(pi/2) = 6e-17 in floating
+    point), so the products with it and with exact ones are left out (:func:`_times`)."""
+    ca, sa = _snap(math.cos(alpha)), _snap(math.sin(alpha))
+    return ((c, _times(s, -ca), _times(s, sa)), (s, _times(c, ca), _times(c, -sa)), (0.0, sa, ca))
+
+
+def _snap(x: float) -> float:
+    return 0.0 if abs(x) < 1e-15 else x
+
+
+def _times(a: _Entry, b: _Entry) -> _Entry:
+    """``a * b``; an exact float 0 gives 0.0, an exact 1 or -1 the other factor (negated)."""
+    for x, y in ((a, b), (b, a)):
+        if isinstance(x, float):
+            if x == 0.0:
+                return 0.0
+            if x == 1.0:
+                return y
+            if x == -1.0:
+                return -y
+    return a * b
+
+
+def _plus(a: _Entry, b: _Entry) -> _Entry:
+    """``a + b``; an exact float 0 gives the other term."""
+    if isinstance(a, float) and a == 0.0:
+        return b
+    if isinstance(b, float) and b == 0.0:
+        return a
+    return a + b
 
 
 def _mat_t_vec(
     m: tuple[tuple[_Entry, ...], ...], v: Sequence[_Entry], components: int = 3
 ) -> list[FloatArray]:
     """The first ``components`` entries of ``m^T v`` (rows of entries, a 3-vector of rows);
-    exact zeros of ``m`` are skipped."""
+    exact zeros and ones are not multiplied."""
     out = []
     for k in range(components):
-        terms = [m[i][k] * v[i] for i in range(3) if not _is_zero(m[i][k])]
-        total = terms[0]
-        for term in terms[1:]:
-            total = total + term
+        total: _Entry = 0.0
+        for i in range(3):
+            total = _plus(total, _times(m[i][k], v[i]))
         out.append(np.asarray(total, dtype=float))
     return out
 
 
 def _dot(a: Sequence[_Entry], b: Sequence[_Entry]) -> FloatArray:
     """``sum_k a_k b_k`` of two 3-vectors of rows."""
-    return np.asarray(a[0] * b[0] + a[1] * b[1] + a[2] * b[2], dtype=float)
-
-
-def _is_zero(x: _Entry) -> bool:
-    return isinstance(x, float) and x == 0.0
+    total = _plus(_plus(_times(a[0], b[0]), _times(a[1], b[1])), _times(a[2], b[2]))
+    return np.asarray(total, dtype=float)
 
 
 def _inverse_transform(t: FloatArray) -> FloatArray:

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .bounds import MAX_DURATION_S
-from .feasibility import POWERS, UnitRatios, sorted_unique, span_velocity_peaks, unit_ratios
+from .feasibility import POWERS, UnitRatios, span_velocity_peak_max, unit_ratios
 from .hermite import rest_samples
 from .ik import Branch
 from .limits import Limits
@@ -650,7 +650,7 @@ def ga_verdicts(evaluate: Evaluator, branch: Branch, intervals_s: FloatArray) ->
         knots, ctrl, bp = problem.spline(ratios)
         u = sample_parameters(bp, evaluate.per_span)
         derivs = problem.pose_derivatives(knots, ctrl, u)
-    t_cart = _cartesian_least_duration(problem, u, knots, derivs, limits)
+    t_cart = _cartesian_least_duration(problem, u, evaluate.per_span, derivs, limits)
     feasible = np.zeros(sums.shape, dtype=bool)
     evaluate.evaluations += sums.size
     rest = np.flatnonzero(~(t_cart > sums))
@@ -696,19 +696,19 @@ def _least_from(worst: dict[str, FloatArray], shape: tuple[int, ...]) -> FloatAr
 
 
 def _cartesian_least_duration(
-    problem: PathProblem, u: FloatArray, knots: FloatArray, derivs: Sequence[FloatArray],
+    problem: PathProblem, u: FloatArray, per_span: int, derivs: Sequence[FloatArray],
     limits: Limits,
 ) -> FloatArray:  # fmt: skip
     """Least duration (batch,) s over the rows of :data:`CARTESIAN_STAGE` (the maxima of
     :func:`planner.feasibility.cartesian_ratios`, without where they are; NaN counts as inf)
-    of pose samples ``derivs`` (orders 0-2, (batch, S, 6) each) at ``u`` (batch, S)."""
+    of pose samples ``derivs`` (orders 0-2, (batch, S, 6) each) at ``u`` (batch, S), the
+    samples of :func:`sample_parameters` with ``per_span`` per knot span (every breakpoint
+    is sample ``k * per_span``)."""
     pose, pose_d, pose_dd = derivs[:3]
     velocity = np.max(np.abs(pose_d) / limits.cartesian_velocity, axis=-2)  # (batch, 6)
     if problem.degree == 3:  # the cubic spans' closed-form peaks (breakpoints are samples)
-        is_bp = np.isin(u[0], sorted_unique(knots[0]))
-        peaks, _ = span_velocity_peaks(
-            u[:, is_bp], pose_d[:, is_bp, :], pose_dd[:, is_bp, :], limits
-        )
+        bp = slice(None, None, per_span)
+        peaks = span_velocity_peak_max(u[:, bp], pose_d[:, bp, :], pose_dd[:, bp, :], limits)
         velocity = np.where(peaks > velocity, peaks, velocity)
     worst_v = np.max(velocity, axis=-1)
     worst = {
