@@ -128,19 +128,21 @@ def joint_rates_rows(
     if robot.has_ur_structure:
         cos_q, sin_q = (np.cos(q_rows), np.sin(q_rows)) if trig is None else trig
         jt, origins = ur_chain(robot, cos_q, sin_q)
-    else:
-        jt, origins = chain_axes_origins(robot, q_rows)
+        size = 1.0 + sum(abs(v) for v in robot.a_m + robot.d_m)  # m
+        solver = _UrSolver(jt, origins, size)
+        qd_rows = solver.solve(twist_rows)
+        qd_safe = np.where(np.isfinite(qd_rows), qd_rows, 0.0)  # (nan_to_num of q' in J')
+        bias = _ur_bias(jt, origins, qd_safe)
+        np.subtract(rate_rows, bias, out=bias)
+        return qd_rows, solver.solve(bias)
+    jt, origins = chain_axes_origins(robot, q_rows)
     z = jt[3:]
     arm = origins[:, 6:7] - origins[:, :6]  # (3, 6, N) p_TCP - p_i
     cross_rows(z, arm, out=jt[:3])  # linear part: z_i x (p_TCP - p_i)
-    if robot.has_ur_structure:
-        size = 1.0 + sum(abs(v) for v in robot.a_m + robot.d_m)  # m
-        solve = _UrSolver(jt, origins, size).solve
-    else:
-        jac = np.moveaxis(jt, -1, 0)  # (N, 6, 6) view: rows [v; w], columns the joints
+    jac = np.moveaxis(jt, -1, 0)  # (N, 6, 6) view: rows [v; w], columns the joints
 
-        def solve(b_rows: FloatArray) -> FloatArray:
-            return np.ascontiguousarray(_solve(jac, b_rows.T).T)
+    def solve(b_rows: FloatArray) -> FloatArray:
+        return np.ascontiguousarray(_solve(jac, b_rows.T).T)
 
     qd_rows = solve(twist_rows)
     qd_safe = np.where(np.isfinite(qd_rows), qd_rows, 0.0)  # (nan_to_num of q' in J')
@@ -223,6 +225,61 @@ def ur_chain(
         y5 = -z4
         p6 += t[0] * (c6 * x5 + s6 * y5) + t[1] * (c6 * y5 - s6 * x5) + t[2] * z5
     return jt, origins
+
+
+def _ur_bias(jt: FloatArray, origins: FloatArray, qd: FloatArray) -> FloatArray:
+    """``J' q'`` (6, N) of the nominal UR structure from the frames of :func:`ur_chain` and
+    finite ``q'`` (6, N): the general ``[sum_i (2 w_i + u_i) x c_i; sum_i w_i x u_i]`` (module
+    docstring) with the chain's structure put in. ``z_0 = e_z`` at ``p_0 = 0``, and joints 1-3
+    (0-based) turn about one axis ``n``, so ``u_1 .. u_3`` are parallel: the angular part is
+    ``q'_0 S e_z x n + w_4 x u_4 + w_5 x u_5`` (``S = q'_1 + q'_2 + q'_3``, ``w_4 = u_0 + n S``)
+    and the three joints' linear terms ``2 u_0 x C + n x D`` with ``C = sum c_i`` and
+    ``D = sum sigma_i c_i``, ``2 w_i + u_i = 2 u_0 + sigma_i n``."""
+    nx, ny = jt[3, 1], jt[4, 1]
+    q0, q1, q2, q3 = qd[0], qd[1], qd[2], qd[3]
+    tcp = origins[:, 6]
+    bias = np.empty((6, qd.shape[1]))
+    # joints 4 and 5 (0-based): u_i = z_i q'_i, w_5 = w_4 + u_4, c_i = u_i x (p_TCP - p_i)
+    s = q1 + q2 + q3
+    u45 = jt[3:, 4:6] * qd[4:6]  # (3, 2, N)
+    w45 = np.empty(u45.shape)
+    np.multiply(nx, s, out=w45[0, 0])
+    np.multiply(ny, s, out=w45[1, 0])
+    w45[2, 0] = q0
+    np.add(w45[:, 0], u45[:, 0], out=w45[:, 1])
+    ang = cross_rows(w45, u45).sum(axis=1)
+    qs = q0 * s
+    ang[0] -= ny * qs
+    ang[1] += nx * qs
+    bias[3:] = ang
+    c45 = cross_rows(u45, tcp[:, None] - origins[:, 4:6])
+    w45 += w45
+    w45 += u45
+    lin = cross_rows(w45, c45).sum(axis=1)
+    # joint 0: u_0 x (u_0 x p_TCP) = -q'_0^2 (x, y, 0) of p_TCP
+    q00 = q0 * q0
+    lin[0] -= q00 * tcp[0]
+    lin[1] -= q00 * tcp[1]
+    # joints 1-3: c_i = q'_i n x (p_TCP - p_i), n x a = (n_y a_z, -n_x a_z, n_x a_y - n_y a_x)
+    arm = tcp[:, None] - origins[:, 1:4]  # (3, 3, N)
+    c = np.empty(arm.shape)
+    np.multiply(ny, arm[2], out=c[0])
+    np.multiply(-nx, arm[2], out=c[1])
+    np.subtract(nx * arm[1], ny * arm[0], out=c[2])
+    c *= qd[1:4]
+    big_c = c.sum(axis=1)
+    sigma = np.empty((3, qd.shape[1]))
+    np.copyto(sigma[0], q1)
+    np.add(q1 + q1, q2, out=sigma[1])
+    np.add(sigma[1] + q2, q3, out=sigma[2])
+    c *= sigma
+    big_d = c.sum(axis=1)
+    two_q0 = q0 + q0  # 2 u_0 x C = 2 q'_0 (-C_y, C_x, 0)
+    lin[0] -= two_q0 * big_c[1]
+    lin[1] += two_q0 * big_c[0]
+    lin += _n_cross(nx, ny, big_d)
+    bias[:3] = lin
+    return bias
 
 
 #: Determinants of the closed-form inverse (:class:`_UrSolver`; unit vectors, lengths scaled

@@ -292,3 +292,78 @@ def angular_rates_rows(
     w_d = (phi_dd + a * ka + b * _cross3(phi, ka) + (da_t * dot) * kv + (db_t * dot) * kkv
            + b * _cross3(phi_d, kv))  # fmt: skip
     return w, w_d
+
+
+def pose_rows(
+    rotation: str, phi: FloatArray, phi_d: FloatArray, phi_dd: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`matrix_rows` and :func:`angular_rates_rows` in one pass: the rotation matrices
+    (3, 3, M), the angular velocity ``w`` and its rate ``w'`` (3, M) of orientation
+    coordinates and their derivatives (3, M) each.
+
+    ``rotvec``: the angle, its sine and cosine and the coefficients the two maps share
+    (``(1 - cos theta) / theta**2`` is Rodrigues' ``b`` and the rate map's ``a``) are computed
+    once, the cross products with ``phi`` two at a time, and the series of small angles only
+    when a sample has one (below 1e-4 rad for both maps; the closed forms agree with the series
+    to 1e-16 between 1e-6 and 1e-4 rad). The same values as the two functions to rounding."""
+    if rotation != "rotvec":
+        w, w_d = angular_rates_rows(rotation, phi, phi_d, phi_dd)
+        return matrix_rows(rotation, phi), w, w_d
+    x, y, z = phi
+    t2 = x * x + y * y + z * z
+    theta = np.sqrt(t2)
+    small = theta < 1e-4
+    any_small = bool(np.any(small))
+    t = np.where(small, 1.0, theta) if any_small else theta
+    tt = t * t if any_small else t2
+    sin_t, cos_t = np.sin(t), np.cos(t)
+    one_minus_cos, t_minus_sin = 1.0 - cos_t, t - sin_t
+    inv_tt = 1.0 / tt
+    sinc = sin_t / t  # Rodrigues' a
+    a = one_minus_cos * inv_tt  # Rodrigues' b and the rate map's a
+    inv_t3 = inv_tt / t
+    b = t_minus_sin * inv_t3
+    inv_t4 = inv_tt * inv_tt
+    da_t = (t * sin_t - 2.0 * one_minus_cos) * inv_t4
+    db_t = (one_minus_cos * t - 3.0 * t_minus_sin) * (inv_t4 / t)
+    if any_small:  # the series of _rotvec_coefficients and matrix_rows
+        sinc = np.where(small, 1.0 - t2 / 6.0, sinc)
+        a = np.where(small, 0.5 - t2 / 24.0, a)
+        b = np.where(small, 1.0 / 6.0 - t2 / 120.0, b)
+        da_t = np.where(small, -1.0 / 12.0 + t2 / 180.0, da_t)
+        db_t = np.where(small, -1.0 / 60.0 + t2 / 1260.0, db_t)
+    # Rodrigues: R = (1 - a theta^2) I + sinc [phi]x + a phi phi^T
+    diag = 1.0 - a * t2
+    rot = np.empty((3, 3) + x.shape)
+    ax, ay, az = a * x, a * y, a * z
+    sx, sy, sz = sinc * x, sinc * y, sinc * z
+    rot[0, 0] = diag + ax * x
+    rot[1, 1] = diag + ay * y
+    rot[2, 2] = diag + az * z
+    axy, axz, ayz = ax * y, ax * z, ay * z
+    rot[0, 1] = axy - sz
+    rot[1, 0] = axy + sz
+    rot[0, 2] = axz + sy
+    rot[2, 0] = axz - sy
+    rot[1, 2] = ayz - sx
+    rot[2, 1] = ayz + sx
+    # E v = v + a phi x v + b phi x (phi x v); E' phi' (see angular_rates_rows)
+    kv_ka = _cross_with(phi, np.stack([phi_d, phi_dd], axis=1))  # phi x phi', phi x phi''
+    kkv_kka = _cross_with(phi, kv_ka)
+    kv, ka = kv_ka[:, 0], kv_ka[:, 1]
+    kkv, kka = kkv_kka[:, 0], kkv_kka[:, 1]
+    w = phi_d + a * kv + b * kkv
+    dot = x * phi_d[0] + y * phi_d[1] + z * phi_d[2]
+    w_d = (phi_dd + a * ka + b * kka + (da_t * dot) * kv + (db_t * dot) * kkv
+           + b * _cross3(phi_d, kv))  # fmt: skip
+    return rot, w, w_d
+
+
+def _cross_with(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a x b_k`` (3, K, M) for ``a`` (3, M) and ``b`` (3, K, M)."""
+    out = np.empty(b.shape)
+    a0, a1, a2 = a
+    np.subtract(a1 * b[2], a2 * b[1], out=out[0])
+    np.subtract(a2 * b[0], a0 * b[2], out=out[1])
+    np.subtract(a0 * b[1], a1 * b[0], out=out[2])
+    return out

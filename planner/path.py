@@ -38,7 +38,7 @@ from .orientation import (
     angular_rate_matrix_dot,
     angular_rates_rows,
     from_matrix,
-    matrix_rows,
+    pose_rows,
     to_matrix,
 )
 from .reach import reach_shortfall
@@ -393,7 +393,10 @@ class PathProblem:
         # branch-independent (once per path): TCP orientation and position, twist and rate,
         # component-major (components, batch * S); then every branch's IK and joint rates
         rows = [np.ascontiguousarray(d.reshape(-1, 6).T) for d in (pose, pose_d, pose_dd)]
-        w, w_d = angular_rates_rows(self.rotation, rows[0][3:], rows[1][3:], rows[2][3:])
+        if self.robot.has_ur_structure:  # the IK takes rotation matrices
+            rot, w, w_d = pose_rows(self.rotation, rows[0][3:], rows[1][3:], rows[2][3:])
+        else:
+            w, w_d = angular_rates_rows(self.rotation, rows[0][3:], rows[1][3:], rows[2][3:])
         twist = np.concatenate([rows[1][:3], w])
         acc = np.concatenate([rows[2][:3], w_d])
         if nb > 1:
@@ -401,7 +404,7 @@ class PathProblem:
         flag_rows = np.repeat(flags, n_s, axis=0).T  # (3, nb * batch * S)
         ik_trig: FloatArray | None = None
         if self.robot.has_ur_structure:
-            rot, pos = matrix_rows(self.rotation, rows[0][3:]), rows[0][:3]
+            pos = rows[0][:3]
             if nb > 1:
                 rot, pos = np.tile(rot, nb), np.tile(pos, nb)
             ik_trig = np.empty((2, 6, rot.shape[-1]))

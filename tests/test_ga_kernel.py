@@ -133,3 +133,25 @@ def test_joint_rows_are_the_evaluated_samples(scenario: str) -> None:
     )
     valid = np.logical_and.reduce(problem.validity_rows(tile[2], joints))
     assert np.array_equal(valid, samples.valid)
+
+
+@pytest.mark.parametrize("rotation", ["rotvec", "xyz"])
+def test_pose_rows_are_the_matrix_and_the_rate_maps(rotation: str) -> None:
+    """Angles from 0 and the small-angle series (1e-9 .. 1e-4 rad) to 3 rad, in one call and
+    in calls without a small angle: the one-pass maps equal :func:`matrix_rows` and
+    :func:`angular_rates_rows`."""
+    from planner.orientation import angular_rates_rows, matrix_rows, pose_rows
+
+    rng = np.random.default_rng(25)
+    direction = rng.normal(size=(3, 400))
+    direction /= np.linalg.norm(direction, axis=0)
+    theta = np.concatenate([[0.0], 10.0 ** rng.uniform(-9, -3.5, 99), rng.uniform(1e-3, 3.1, 300)])
+    phi = direction * theta
+    phi_d, phi_dd = rng.normal(size=(2, 3, 400))
+    for cols in (slice(None), slice(100, None)):
+        args = (phi[:, cols], phi_d[:, cols], phi_dd[:, cols])
+        rot, w, w_d = pose_rows(rotation, *args)
+        ref_w, ref_w_d = angular_rates_rows(rotation, *args)
+        assert np.max(np.abs(rot - matrix_rows(rotation, args[0]))) < 1e-14
+        assert np.max(np.abs(w - ref_w)) < 1e-13
+        assert np.max(np.abs(w_d - ref_w_d)) < 1e-12
