@@ -302,7 +302,9 @@ def ik_rows(
         for k, (c, s) in enumerate(((c1, s1), (c2, s2), (cos3, s3), (c34 / norm, s34 / norm),
                                     (cos5, s5), (c6, s6))):  # fmt: skip
             trig[0, k], trig[1, k] = c, s
-    sol = np.stack(np.broadcast_arrays(q1, q2, q3, q4, q5, q6))
+    sol = np.empty((6,) + np.broadcast_shapes(*(np.shape(a) for a in (q1, q2, q3, q4, q5, q6))))
+    for k, angle in enumerate((q1, q2, q3, q4, q5, q6)):
+        sol[k] = angle
     bad = ~np.all(np.isfinite(sol), axis=0)
     out = _wrap_ik(sol)
     out[:, bad] = np.nan

@@ -745,8 +745,9 @@ def _joint_least_duration(
 
 
 def _worst_rows(per_sample: FloatArray) -> FloatArray:
-    """:func:`_worst` of component-major ratios (axes, batch, S) -> (batch,)."""
-    worst = np.max(per_sample, axis=(0, 2))
+    """:func:`_worst` of component-major ratios (axes, batch, S) -> (batch,) (the maximum
+    along the contiguous sample axis first)."""
+    worst = np.max(np.max(per_sample, axis=2), axis=0)
     return np.where(np.isnan(worst), np.inf, worst)
 
 

@@ -315,7 +315,7 @@ def pose_rows(
     small = theta < 1e-4
     any_small = bool(np.any(small))
     t = np.where(small, 1.0, theta) if any_small else theta
-    tt = t * t if any_small else t2
+    tt = t * t  # (not t2: every sample's value is the same whatever the others are)
     sin_t, cos_t = np.sin(t), np.cos(t)
     one_minus_cos, t_minus_sin = 1.0 - cos_t, t - sin_t
     inv_tt = 1.0 / tt

@@ -401,7 +401,10 @@ class PathProblem:
         acc = np.concatenate([rows[2][:3], w_d])
         if nb > 1:
             twist, acc = np.tile(twist, nb), np.tile(acc, nb)
-        flag_rows = np.repeat(flags, n_s, axis=0).T  # (3, nb * batch * S)
+        if np.all(flags == flags[:1]):  # one branch (a GA generation): scalar flags
+            flag_rows: list[float] | FloatArray = flags[0].tolist()
+        else:
+            flag_rows = np.repeat(flags, n_s, axis=0).T  # (3, nb * batch * S)
         ik_trig: FloatArray | None = None
         if self.robot.has_ur_structure:
             pos = rows[0][:3]
@@ -418,18 +421,21 @@ class PathProblem:
             q_rows = np.ascontiguousarray(q_4x4.reshape(-1, 6).T)
         q_rows = q_rows.reshape(6, nb * batch, n_s)
         missing = np.isnan(q_rows)
-        q_rows = _unwrap_ik(np.where(missing, 0.0, q_rows))
+        some_missing = bool(np.any(missing))
+        q_rows = _unwrap_ik(np.where(missing, 0.0, q_rows) if some_missing else q_rows)
         ref = np.zeros(6) if q_reference is None else np.asarray(q_reference, dtype=float)
-        q_rows = q_rows + 2.0 * np.pi * np.round(
-            (ref[:, None, None] - q_rows[..., :1]) / (2.0 * np.pi)
-        )
-        q_safe = np.where(missing, REGULAR_CONFIGURATION_RAD[:, None, None], q_rows)
-        q_rows = np.where(missing, np.nan, q_rows)
+        q_rows += 2.0 * np.pi * np.round((ref[:, None, None] - q_rows[..., :1]) / (2.0 * np.pi))
+        q_safe = q_rows
         trig: tuple[FloatArray, FloatArray] | None = None
-        if ik_trig is not None:  # the regular configuration's where the IK found none
-            flat = missing.reshape(6, -1)
-            trig = (np.where(flat, _REGULAR_COS[:, None], ik_trig[0]),
-                    np.where(flat, _REGULAR_SIN[:, None], ik_trig[1]))  # fmt: skip
+        if ik_trig is not None:
+            trig = (ik_trig[0], ik_trig[1])
+        if some_missing:  # the regular configuration where the IK found none
+            q_safe = np.where(missing, REGULAR_CONFIGURATION_RAD[:, None, None], q_rows)
+            q_rows = np.where(missing, np.nan, q_rows)
+            if ik_trig is not None:
+                flat = missing.reshape(6, -1)
+                trig = (np.where(flat, _REGULAR_COS[:, None], ik_trig[0]),
+                        np.where(flat, _REGULAR_SIN[:, None], ik_trig[1]))  # fmt: skip
         with np.errstate(all="ignore"):
             qd_rows, qdd_rows = joint_rates_rows(
                 self.robot, q_safe.reshape(6, -1), twist, acc, trig
@@ -444,12 +450,12 @@ class PathProblem:
         from ``q'``), for parameters ``u`` (batch, S) and their :meth:`joint_rows`."""
         q = joints.q
         q_d = joints.q_d.reshape(q.shape)
-        finite_q = np.all(np.isfinite(q), axis=(0, 2))
-        finite_d = np.all(np.isfinite(q_d), axis=(0, 2))
+        finite_q = np.all(np.all(np.isfinite(q), axis=2), axis=0)
+        finite_d = np.all(np.all(np.isfinite(q_d), axis=2), axis=0)
         du = np.diff(u, axis=-1)
         with np.errstate(all="ignore"):
             step_error = np.abs(np.diff(q, axis=-1) - 0.5 * du * (q_d[..., 1:] + q_d[..., :-1]))
-            continuous = np.nanmax(step_error, axis=(0, 2)) < CONTINUITY_TOLERANCE_RAD
+            continuous = np.nanmax(np.nanmax(step_error, axis=2), axis=0) < CONTINUITY_TOLERANCE_RAD
         return finite_q, finite_d, continuous
 
 
