@@ -15,8 +15,6 @@ Unreachable poses yield NaN rows; :func:`ik_nearest` raises instead.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -250,7 +248,6 @@ def ik_rows(
     el = np.asarray(elbow, dtype=float)
     d1, d4, d5, d6 = robot.d[0], robot.d[3], robot.d[4], robot.d[5]
     a2, a3 = robot.a[1], robot.a[2]
-    alpha = robot.alpha
     # joint 1 from the wrist centre (origin of frame 5)
     p05x = p[0] - d6 * r[0, 2]
     p05y = p[1] - d6 * r[1, 2]
@@ -271,30 +268,30 @@ def ik_rows(
     den = (r[0, 0] * s1 - r[1, 0] * c1) * sign5
     q6 = np.where(np.abs(s5) < WRIST_SINGULARITY_SIN, 0.0, np.arctan2(num, den))
     s6, c6 = np.sin(q6), np.cos(q6)
-    # T14 = A1^-1 T (A5 A6)^-1: position R1^T (p - R R56^T p56 - p1) and first rotation
-    # column R1^T R (R56^T e_x); frame-1 z is the joint-2 axis, so the planar three-link
-    # problem lives in frame 1's x-y plane
-    r5 = _dh_rotation(cos5, s5, alpha[4])
-    r6 = _dh_rotation(c6, s6, alpha[5])
-    p5 = (_times(cos5, robot.a_m[4]), _times(s5, robot.a_m[4]), d5)
-    p6 = (_times(c6, robot.a_m[5]), _times(s6, robot.a_m[5]), d6)
-    r5t_p5 = _mat_t_vec(r5, p5)
-    u56 = _mat_t_vec(r6, tuple(_plus(r5t_p5[k], p6[k]) for k in range(3)))  # R56^T p56
-    e56 = _mat_t_vec(r6, r5[0])  # R56^T e_x: the first row of R5 R6
-    rows = [r[i] for i in range(3)]
-    w = [p[i] - _dot(rows[i], u56) - (d1 if i == 2 else 0.0) for i in range(3)]
-    r1 = _dh_rotation(c1, s1, alpha[0])
-    x14, y14 = _mat_t_vec(r1, w, components=2)
-    col = _mat_t_vec(r1, [_dot(rows[i], e56) for i in range(3)])
+    # frame 5 from the flange (joint 6 turns about z_5 = z_6): x_5 = c6 x_6 - s6 y_6,
+    # y_5 = s6 x_6 + c6 y_6 (= -z_4); frame 4's origin p_4 = p_5 - d5 z_4 = p_5 + d5 y_5, and
+    # its x axis x_4 = c5 x_5 - s5 z_5. Joints 2-4 turn about frame 1's z, so the planar
+    # problem lives in frame 1's x-y plane (x_1 = (c1, s1, 0), y_1 = base z): the position of
+    # frame 4 there (x14, y14) and the angle of x_4, q2 + q3 + q4 (cos c234, sin s234)
+    x6, y6, z6 = (r[:, 0], r[:, 1], r[:, 2])
+    y5 = [s6 * x6[i] + c6 * y6[i] for i in range(3)]
+    x14 = c1 * (p05x + d5 * y5[0]) + s1 * (p05y + d5 * y5[1])
+    y14 = p[2] - d6 * z6[2] + d5 * y5[2] - d1
+    x5 = [c6 * x6[i] - s6 * y6[i] for i in range(3)]
+    x4 = [cos5 * x5[i] - s5 * z6[i] for i in range(3)]
+    c234 = c1 * x4[0] + s1 * x4[1]
+    s234 = x4[2]
     c3 = (x14 * x14 + y14 * y14 - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
     with np.errstate(invalid="ignore"):
         q3 = el * np.where(np.abs(c3) > 1.0 + slack, np.nan, np.arccos(np.clip(c3, -1.0, 1.0)))
     s3, cos3 = np.sin(q3), np.cos(q3)
     q2 = np.arctan2(y14, x14) - np.arctan2(a3 * s3, a2 + a3 * cos3)
-    # T34 = (A2 A3)^-1 T14: q4 from its first rotation column
+    # q4 = (q2 + q3 + q4) - (q2 + q3): x_4 turned back by q2 + q3
     c2, s2 = np.cos(q2), np.sin(q2)
-    col = _mat_t_vec(_dh_rotation(c2, s2, alpha[1]), col)
-    c34, s34 = _mat_t_vec(_dh_rotation(cos3, s3, alpha[2]), col, components=2)
+    c23 = c2 * cos3 - s2 * s3
+    s23 = s2 * cos3 + c2 * s3
+    c34 = c234 * c23 + s234 * s23
+    s34 = s234 * c23 - c234 * s23
     q4 = np.arctan2(s34, c34)
     if trig is not None:
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -324,64 +321,6 @@ def _wrap_ik(angle: FloatArray) -> FloatArray:
         x = np.where(x >= 2.0 * np.pi, x - 2.0 * np.pi, x)
     out: FloatArray = x - np.pi
     return out
-
-
-_Entry = FloatArray | float
-
-
-def _dh_rotation(c: FloatArray, s: FloatArray, alpha: float) -> tuple[tuple[_Entry, ...], ...]:
-    """Rows of ``Rz(theta) Rx(alpha)`` from cos and sin of theta (arrays), alpha a number.
-
-    A twist's cosine or sine below 1e-15 is an exact zero (cos(pi/2) = 6e-17 in floating
-    point), so the products with it and with exact ones are left out (:func:`_times`)."""
-    ca, sa = _snap(math.cos(alpha)), _snap(math.sin(alpha))
-    return ((c, _times(s, -ca), _times(s, sa)), (s, _times(c, ca), _times(c, -sa)), (0.0, sa, ca))
-
-
-def _snap(x: float) -> float:
-    return 0.0 if abs(x) < 1e-15 else x
-
-
-def _times(a: _Entry, b: _Entry) -> _Entry:
-    """``a * b``; an exact float 0 gives 0.0, an exact 1 or -1 the other factor (negated)."""
-    for x, y in ((a, b), (b, a)):
-        if isinstance(x, float):
-            if x == 0.0:
-                return 0.0
-            if x == 1.0:
-                return y
-            if x == -1.0:
-                return -y
-    return a * b
-
-
-def _plus(a: _Entry, b: _Entry) -> _Entry:
-    """``a + b``; an exact float 0 gives the other term."""
-    if isinstance(a, float) and a == 0.0:
-        return b
-    if isinstance(b, float) and b == 0.0:
-        return a
-    return a + b
-
-
-def _mat_t_vec(
-    m: tuple[tuple[_Entry, ...], ...], v: Sequence[_Entry], components: int = 3
-) -> list[FloatArray]:
-    """The first ``components`` entries of ``m^T v`` (rows of entries, a 3-vector of rows);
-    exact zeros and ones are not multiplied."""
-    out = []
-    for k in range(components):
-        total: _Entry = 0.0
-        for i in range(3):
-            total = _plus(total, _times(m[i][k], v[i]))
-        out.append(np.asarray(total, dtype=float))
-    return out
-
-
-def _dot(a: Sequence[_Entry], b: Sequence[_Entry]) -> FloatArray:
-    """``sum_k a_k b_k`` of two 3-vectors of rows."""
-    total = _plus(_plus(_times(a[0], b[0]), _times(a[1], b[1])), _times(a[2], b[2]))
-    return np.asarray(total, dtype=float)
 
 
 def _inverse_transform(t: FloatArray) -> FloatArray:
