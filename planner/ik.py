@@ -299,11 +299,14 @@ def ik_rows(
         for k, (c, s) in enumerate(((c1, s1), (c2, s2), (cos3, s3), (c34 / norm, s34 / norm),
                                     (cos5, s5), (c6, s6))):  # fmt: skip
             trig[0, k], trig[1, k] = c, s
-    sol = np.empty((6,) + np.broadcast_shapes(*(np.shape(a) for a in (q1, q2, q3, q4, q5, q6))))
+    out = np.empty((6,) + np.broadcast_shapes(np.shape(q1), np.shape(p05x)))
     for k, angle in enumerate((q1, q2, q3, q4, q5, q6)):
-        sol[k] = angle
-    bad = ~np.all(np.isfinite(sol), axis=0)
-    out = _wrap_ik(sol)
+        out[k] = angle
+    bad = ~np.all(np.isfinite(out), axis=0)
+    # q1 and q2 (sums of atan2 and acos) are wrapped; q3 .. q6 (atan2, +-acos) are within
+    # [-pi, pi] already: the wrap's (x + pi) - pi would only round them, and maps pi to -pi
+    out[:2] = _wrap_ik(out[:2])
+    np.copyto(out[2:], -np.pi, where=out[2:] == np.pi)
     out[:, bad] = np.nan
     return out
 
