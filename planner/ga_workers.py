@@ -11,13 +11,15 @@ batch it is evaluated in: the verdicts, the history and the result are bit-ident
 worker count (tested). The parent keeps everything else (the spline, the Cartesian stage, the
 selection), so only sample arrays and the shares' durations cross the pipe.
 
-The number of processes: :data:`ENV_WORKERS` (``URTRAJ_GA_WORKERS=1`` turns the workers
-off), else 2 when the process may run on at least 2 cores (the affinity mask and
-``os.cpu_count()``) and one of them is idle (the 1-minute load average at most the cores less
-one: on a busy machine the worker only waits for a core, and a share costs ~70 % of the
-whole generation in numpy's per-call overhead), else 1: no fork. Only ``fork`` is used (a
-fresh interpreter would cost more than a GA run); where it is not available the GA runs in
-one process.
+The number of processes: ``GeneticSettings.workers`` or :data:`ENV_WORKERS`
+(``URTRAJ_GA_WORKERS=2``), at most 2 and never more than the cores this process may run on
+(the affinity mask and ``os.cpu_count()``): one core means no fork. By default the GA runs in
+one process: on this shared 2-core machine under load (load average 2.5-3) a worker made a
+whole run slower (wall 1.54 s against 0.94 s, CPU 1.64 s against 0.98 s: a share of ~16
+individuals costs ~70 % of the whole generation in numpy's per-call overhead, and the parent
+waits for the worker's core each generation); whether it pays on an idle machine is to be
+measured there (README, "Planning at scale"). Only ``fork`` is used (a fresh interpreter would
+cost more than a GA run); where it is not available the GA runs in one process.
 """
 
 from __future__ import annotations
@@ -34,8 +36,8 @@ from .errors import PlannerError
 
 FloatArray = NDArray[np.float64]
 
-#: Environment variable with the number of processes of a GA run's joint stage (1: none
-#: forked); unset: 2 when the process may run on 2 cores or more.
+#: Environment variable with the number of processes of a GA run's joint stage (1, the
+#: default: none forked).
 ENV_WORKERS = "URTRAJ_GA_WORKERS"
 #: Most processes used (the parent included): the share of a generation (~32 individuals) a
 #: third process would get costs more in per-call overhead than it saves.
@@ -56,8 +58,8 @@ def available_cores() -> int:
 
 def process_count(requested: int | None = None) -> int:
     """Processes for a GA run's joint stage: ``requested`` (>= 1), else :data:`ENV_WORKERS`,
-    else :data:`MAX_PROCESSES` when a core is idle (module docstring); never more than
-    :func:`available_cores`, and 1 without ``fork``. Raises :class:`PlannerError` for an
+    else 1; at most :data:`MAX_PROCESSES` and :func:`available_cores`, and 1 without
+    ``fork``. Raises :class:`PlannerError` for an
     environment value that is not an integer >= 1."""
     if requested is None:
         text = os.environ.get(ENV_WORKERS, "").strip()
@@ -72,19 +74,10 @@ def process_count(requested: int | None = None) -> int:
                     "GA's worker processes off)"
                 )
         else:
-            cores = available_cores()
-            requested = MAX_PROCESSES if _load_average() <= cores - 1 else 1
+            requested = 1
     if requested <= 1 or not _can_fork():
         return 1
     return min(requested, MAX_PROCESSES, available_cores())
-
-
-def _load_average() -> float:
-    """The 1-minute load average (runnable processes), 0 where the system has none."""
-    try:
-        return float(os.getloadavg()[0])
-    except (AttributeError, OSError):
-        return 0.0
 
 
 def _can_fork() -> bool:

@@ -563,8 +563,8 @@ class GeneticSettings:
         tournament_size: individuals per tournament.
         interval_bounds_s: (low, high) bounds of each interval, seconds.
         workers: processes sharing each generation's joint stage (:mod:`planner.ga_workers`;
-            the same result for any number); None: ``URTRAJ_GA_WORKERS``, else 2 when this
-            process may run on 2 cores; 1: this process only.
+            the same result for any number, at most 2 and the cores available); None:
+            ``URTRAJ_GA_WORKERS``, else 1 (this process only).
     """
 
     population: int = 40
@@ -794,9 +794,9 @@ def optimize_ga(
 ) -> OptimizationResult:
     """The paper's genetic algorithm: real-coded, tournament selection, blend crossover,
     uniform-reset mutation, elitism of one; seeded and reproducible. Where the joint stage
-    is elementwise (``exact`` mode, no jerk or safety limits, a nominal UR table) it is shared
-    with a forked worker when this process may use 2 cores (``settings.workers``,
-    :mod:`planner.ga_workers`): the same result to the last bit with any number."""
+    is elementwise (``exact`` mode, no jerk or safety limits, a nominal UR table) it can be
+    shared with a forked worker (``settings.workers``, :mod:`planner.ga_workers`; off by
+    default): the same result to the last bit with any number."""
     problem, limits = evaluate.problem, evaluate.limits
     processes = 1
     if evaluate.mode == "exact" and _plain(limits) and problem.robot.has_ur_structure:

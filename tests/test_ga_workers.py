@@ -86,19 +86,19 @@ def test_the_ga_is_the_same_with_and_without_workers() -> None:
 def test_process_count(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv(ENV_WORKERS, raising=False)
     monkeypatch.setattr(ga_workers, "available_cores", lambda: 2)
-    monkeypatch.setattr(ga_workers, "_load_average", lambda: 0.3)
-    assert process_count() == 2
+    assert process_count() == 1  # off by default
     assert process_count(1) == 1
+    assert process_count(2) == 2
     assert process_count(8) == 2  # at most MAX_PROCESSES
-    monkeypatch.setattr(ga_workers, "_load_average", lambda: 1.5)  # no idle core
-    assert process_count() == 1
-    assert process_count(2) == 2  # asked for explicitly
-    monkeypatch.setattr(ga_workers, "_load_average", lambda: 0.0)
-    monkeypatch.setenv(ENV_WORKERS, "1")  # the way to turn them off
-    assert process_count() == 1
+    monkeypatch.setenv(ENV_WORKERS, "2")
+    assert process_count() == 2
+    assert process_count(1) == 1  # the settings win over the environment
     monkeypatch.setenv(ENV_WORKERS, "two")
     with pytest.raises(PlannerError, match="URTRAJ_GA_WORKERS='two'"):
         process_count()
-    monkeypatch.delenv(ENV_WORKERS)
+    monkeypatch.setenv(ENV_WORKERS, "0")
+    with pytest.raises(PlannerError, match="expected a number of processes >= 1"):
+        process_count()
+    monkeypatch.setenv(ENV_WORKERS, "2")
     monkeypatch.setattr(ga_workers, "available_cores", lambda: 1)  # one core: no fork
     assert process_count() == 1 and process_count(2) == 1
