@@ -50,8 +50,8 @@ def hermite_weights(per_span: int) -> FloatArray:
 def rest_slopes(key_u: FloatArray, key_points: FloatArray) -> FloatArray:
     """Slopes (batch, n, dim) d/du at the key parameters ``key_u`` (batch, n) of the cubic C2
     spline through ``key_points`` (n, dim) with zero slopes at both ends."""
-    h = np.diff(key_u, axis=-1)  # (batch, n-1)
-    delta = np.diff(key_points, axis=0) / h[..., None]  # (batch, n-1, dim)
+    h = key_u[:, 1:] - key_u[:, :-1]  # (batch, n-1)
+    delta = (key_points[1:] - key_points[:-1]) / h[..., None]  # (batch, n-1, dim)
     batch, n = key_u.shape
     slopes = np.zeros((batch, n, key_points.shape[1]))
     if n < 3:
@@ -85,7 +85,7 @@ def rest_samples(
     batch, n = key_u.shape
     dim = key_points.shape[1]
     spans = n - 1
-    h = np.diff(key_u, axis=-1)  # (batch, spans)
+    h = key_u[:, 1:] - key_u[:, :-1]  # (batch, spans)
     slopes = rest_slopes(key_u, key_points)
     g = np.empty((4, batch, spans, dim))
     g[0] = key_points[:-1]

@@ -237,6 +237,21 @@ def ik_rows(
     atan2 arguments normalised), for the joint rates' frame chain
     (:func:`planner.joint_rates.joint_rates_rows`); NaN columns where out of reach.
     """
+    with np.errstate(invalid="ignore", divide="ignore"):  # (NaN columns: out of reach)
+        return _ik_rows(robot, rotation, position_m, shoulder, wrist, elbow, slack, trig)
+
+
+def _ik_rows(
+    robot: RobotModel,
+    rotation: FloatArray,
+    position_m: FloatArray,
+    shoulder: ArrayLike,
+    wrist: ArrayLike,
+    elbow: ArrayLike,
+    slack: float = 1e-9,
+    trig: FloatArray | None = None,
+) -> FloatArray:
+    """:func:`ik_rows` inside its one ``np.errstate``."""
     r, p = rotation, position_m
     if robot.has_tcp:  # the flange: T inv(TCP), R_f = R Rc^T, p_f = p - R_f pc
         tcp = robot.tcp_in_flange
@@ -251,16 +266,14 @@ def ik_rows(
     # joint 1 from the wrist centre (origin of frame 5)
     p05x = p[0] - d6 * r[0, 2]
     p05y = p[1] - d6 * r[1, 2]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rho = np.hypot(p05x, p05y)
-        ratio = d4 / rho
-        ratio = np.where(np.abs(ratio) > 1.0 + slack, np.nan, np.clip(ratio, -1.0, 1.0))
-        q1 = np.arctan2(p05y, p05x) + sh * np.arccos(ratio) + np.pi / 2.0
+    rho = np.hypot(p05x, p05y)
+    ratio = d4 / rho
+    ratio = np.where(np.abs(ratio) > 1.0 + slack, np.nan, _unit_clip(ratio))
+    q1 = np.arctan2(p05y, p05x) + sh * np.arccos(ratio) + np.pi / 2.0
     s1, c1 = np.sin(q1), np.cos(q1)
     # joint 5 from the flange position
     c5 = (p[0] * s1 - p[1] * c1 - d4) / d6
-    with np.errstate(invalid="ignore"):
-        q5 = wr * np.where(np.abs(c5) > 1.0 + slack, np.nan, np.arccos(np.clip(c5, -1.0, 1.0)))
+    q5 = wr * np.where(np.abs(c5) > 1.0 + slack, np.nan, np.arccos(_unit_clip(c5)))
     s5, cos5 = np.sin(q5), np.cos(q5)
     # joint 6 from the rows of R06 (axes of the base expressed in the flange frame)
     sign5 = np.where(s5 < 0.0, -1.0, 1.0)
@@ -282,8 +295,7 @@ def ik_rows(
     c234 = c1 * x4[0] + s1 * x4[1]
     s234 = x4[2]
     c3 = (x14 * x14 + y14 * y14 - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
-    with np.errstate(invalid="ignore"):
-        q3 = el * np.where(np.abs(c3) > 1.0 + slack, np.nan, np.arccos(np.clip(c3, -1.0, 1.0)))
+    q3 = el * np.where(np.abs(c3) > 1.0 + slack, np.nan, np.arccos(_unit_clip(c3)))
     s3, cos3 = np.sin(q3), np.cos(q3)
     q2 = np.arctan2(y14, x14) - np.arctan2(a3 * s3, a2 + a3 * cos3)
     # q4 = (q2 + q3 + q4) - (q2 + q3): x_4 turned back by q2 + q3
@@ -294,12 +306,11 @@ def ik_rows(
     s34 = s234 * c23 - c234 * s23
     q4 = np.arctan2(s34, c34)
     if trig is not None:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            norm = np.hypot(c34, s34)
+        norm = np.hypot(c34, s34)
         for k, (c, s) in enumerate(((c1, s1), (c2, s2), (cos3, s3), (c34 / norm, s34 / norm),
                                     (cos5, s5), (c6, s6))):  # fmt: skip
             trig[0, k], trig[1, k] = c, s
-    out = np.empty((6,) + np.broadcast_shapes(np.shape(q1), np.shape(p05x)))
+    out = np.empty((6,) + p05x.shape)
     for k, angle in enumerate((q1, q2, q3, q4, q5, q6)):
         out[k] = angle
     bad = ~np.all(np.isfinite(out), axis=0)
@@ -308,6 +319,12 @@ def ik_rows(
     out[:2] = _wrap_ik(out[:2])
     np.copyto(out[2:], -np.pi, where=out[2:] == np.pi)
     out[:, bad] = np.nan
+    return out
+
+
+def _unit_clip(x: FloatArray) -> FloatArray:
+    """``np.clip(x, -1, 1)`` (the same floats, NaN kept) without its Python-level wrapper."""
+    out: FloatArray = np.minimum(np.maximum(x, -1.0), 1.0)
     return out
 
 

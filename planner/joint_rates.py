@@ -329,7 +329,9 @@ class _UrSolver:
         self.singular = ((np.abs(den1) <= SINGULAR_TOLERANCE * size)
                          | (np.abs(det_w) <= SINGULAR_TOLERANCE)
                          | (np.abs(det_e) <= SINGULAR_TOLERANCE * size * size))  # fmt: skip
-        planar = np.stack([_n_cross(nx, ny, nb), _n_cross(nx, ny, na)])  # n x (n x B), A
+        planar = np.empty((2,) + nb.shape)  # n x (n x B), n x (n x A)
+        _n_cross(nx, ny, nb, out=planar[0])
+        _n_cross(nx, ny, na, out=planar[1])
         with np.errstate(divide="ignore", invalid="ignore"):
             self.inv_den1 = 1.0 / den1
             wrist *= 1.0 / det_w
@@ -372,9 +374,12 @@ class _UrSolver:
         return out
 
 
-def _n_cross(nx: FloatArray, ny: FloatArray, v: FloatArray) -> FloatArray:
+def _n_cross(
+    nx: FloatArray, ny: FloatArray, v: FloatArray, out: FloatArray | None = None
+) -> FloatArray:
     """``n x v`` (3, N) for ``n = (n_x, n_y, 0)`` and ``v`` (3, N)."""
-    out = np.empty(v.shape)
+    if out is None:
+        out = np.empty(v.shape)
     np.multiply(ny, v[2], out=out[0])
     np.multiply(nx, v[2], out=out[1])
     np.negative(out[1], out=out[1])

@@ -348,7 +348,9 @@ def pose_rows(
     rot[1, 2] = ayz - sx
     rot[2, 1] = ayz + sx
     # E v = v + a phi x v + b phi x (phi x v); E' phi' (see angular_rates_rows)
-    kv_ka = _cross_with(phi, np.stack([phi_d, phi_dd], axis=1))  # phi x phi', phi x phi''
+    rates = np.empty((3, 2) + x.shape)
+    rates[:, 0], rates[:, 1] = phi_d, phi_dd
+    kv_ka = _cross_with(phi, rates)  # phi x phi', phi x phi''
     kkv_kka = _cross_with(phi, kv_ka)
     kv, ka = kv_ka[:, 0], kv_ka[:, 1]
     kkv, kka = kkv_kka[:, 0], kkv_kka[:, 1]

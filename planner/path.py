@@ -452,9 +452,11 @@ class PathProblem:
         q_d = joints.q_d.reshape(q.shape)
         finite_q = np.all(np.all(np.isfinite(q), axis=2), axis=0)
         finite_d = np.all(np.all(np.isfinite(q_d), axis=2), axis=0)
-        du = np.diff(u, axis=-1)
+        du = u[..., 1:] - u[..., :-1]  # (np.diff's floats, without its wrapper)
         with np.errstate(all="ignore"):
-            step_error = np.abs(np.diff(q, axis=-1) - 0.5 * du * (q_d[..., 1:] + q_d[..., :-1]))
+            step_error = np.abs(
+                (q[..., 1:] - q[..., :-1]) - 0.5 * du * (q_d[..., 1:] + q_d[..., :-1])
+            )
             continuous = np.nanmax(np.nanmax(step_error, axis=2), axis=0) < CONTINUITY_TOLERANCE_RAD
         return finite_q, finite_d, continuous
 
@@ -507,7 +509,7 @@ def _unwrap_ik(q: FloatArray) -> FloatArray:
     (-2 pi, 2 pi)): the step's remainder by one shift of 2 pi instead of np.mod (the same
     floats, as :func:`planner.ik._wrap_ik`), the rest as numpy computes it. Steps outside
     that range take ``np.unwrap``."""
-    dd = np.diff(q, axis=-1)
+    dd = q[..., 1:] - q[..., :-1]  # np.diff(q, axis=-1)
     x = dd + np.pi
     with np.errstate(invalid="ignore"):
         if np.any((x < -2.0 * np.pi) | (x >= 4.0 * np.pi)):
