@@ -20,6 +20,13 @@ the two solves need:
 * cross products are written out per component on contiguous rows (``np.cross`` on small
   trailing axes copies and moves axes on every call).
 
+On a table with the nominal UR structure (every nominal UR arm) the three steps have their
+closed forms: the chain on the plane of joints 2-4 from the joints' cosines and sines, which
+the closed-form IK hands over (:func:`ur_chain`), ``J^-1`` applied without forming ``J``
+(:class:`_UrSolver`) and ``J' q'`` with the parallel axes put in (:func:`_ur_bias`); the same
+rates to rounding (tested against the generic chain, LAPACK, pinocchio and central
+differences). Calibrated tables take the generic chain and LAPACK.
+
 Layout: every per-sample quantity is component-major, (components, ..., N), so each numpy
 call works on long contiguous rows. Singular Jacobians give ``inf`` rows (as
 the path kernel always did), never an exception.
