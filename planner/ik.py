@@ -314,10 +314,10 @@ def _ik_rows(
     for k, angle in enumerate((q1, q2, q3, q4, q5, q6)):
         out[k] = angle
     bad = ~np.all(np.isfinite(out), axis=0)
-    # q1 and q2 (sums of atan2 and acos) are wrapped; q3 .. q6 (atan2, +-acos) are within
-    # [-pi, pi] already: the wrap's (x + pi) - pi would only round them, and maps pi to -pi
-    out[:2] = _wrap_ik(out[:2])
-    np.copyto(out[2:], -np.pi, where=out[2:] == np.pi)
+    # every angle through the wrap, also q3 .. q6 (within [-pi, pi] already): its rounding of
+    # (x + pi) - pi is what the 4x4 IK always gave (ik_nearest's callers compare poses at a
+    # rotation by pi, where the rotation vector's sign follows the last bit)
+    out = _wrap_ik(out)
     out[:, bad] = np.nan
     return out
 
