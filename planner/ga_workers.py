@@ -14,12 +14,12 @@ selection), so only sample arrays and the shares' durations cross the pipe.
 The number of processes: ``GeneticSettings.workers`` or :data:`ENV_WORKERS`
 (``URTRAJ_GA_WORKERS=2``), at most 2 and never more than the cores this process may run on
 (the affinity mask and ``os.cpu_count()``): one core means no fork. By default the GA runs in
-one process: on this shared 2-core machine under load (load average 2.5-3) a worker made a
-whole run slower (wall 1.54 s against 0.94 s, CPU 1.64 s against 0.98 s: a share of ~16
-individuals costs ~70 % of the whole generation in numpy's per-call overhead, and the parent
-waits for the worker's core each generation); whether it pays on an idle machine is to be
-measured there (README, "Planning at scale"). Only ``fork`` is used (a fresh interpreter would
-cost more than a GA run); where it is not available the GA runs in one process.
+one process: on this 2-core machine a worker made a whole paper run slower, under load (wall
+1.54 s against 0.94 s) and nearly idle (1.05 s against 0.83 s): a share of ~16 individuals
+costs ~70 % of the whole generation in numpy's per-call overhead, and the parent waits for
+the worker each generation (README, "Planning at scale"). Only ``fork`` is used (a fresh
+interpreter would cost more than a GA run); where it is not available the GA runs in one
+process.
 """
 
 from __future__ import annotations
