@@ -15,7 +15,6 @@ Unreachable poses yield NaN rows; :func:`ik_nearest` raises instead.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -222,6 +221,7 @@ def ik_rows(
     wrist: ArrayLike,
     elbow: ArrayLike,
     slack: float = 1e-9,
+    trig: FloatArray | None = None,
 ) -> FloatArray:
     """The closed form (:func:`ik_flags` on a table with the nominal UR structure) in
     component-major layout, the path kernel's form: TCP orientations ``rotation`` (3, 3, N)
@@ -231,7 +231,27 @@ def ik_rows(
     Flags are scalars or (N,). The same steps as the 4x4 form of the UR geometry, written on
     component rows: joint 1 from the wrist centre, 5 from the flange position, 6 from the
     orientation, 2-4 from the planar problem in frame 1 (``T14 = A1^-1 T (A5 A6)^-1``).
+
+    ``trig`` (2, 6, N), when given, receives the cosines and sines of the six angles as the
+    closed form computes them on its way (the same angles to rounding; joint 4's from its
+    atan2 arguments normalised), for the joint rates' frame chain
+    (:func:`planner.joint_rates.joint_rates_rows`); NaN columns where out of reach.
     """
+    with np.errstate(invalid="ignore", divide="ignore"):  # (NaN columns: out of reach)
+        return _ik_rows(robot, rotation, position_m, shoulder, wrist, elbow, slack, trig)
+
+
+def _ik_rows(
+    robot: RobotModel,
+    rotation: FloatArray,
+    position_m: FloatArray,
+    shoulder: ArrayLike,
+    wrist: ArrayLike,
+    elbow: ArrayLike,
+    slack: float = 1e-9,
+    trig: FloatArray | None = None,
+) -> FloatArray:
+    """:func:`ik_rows` inside its one ``np.errstate``."""
     r, p = rotation, position_m
     if robot.has_tcp:  # the flange: T inv(TCP), R_f = R Rc^T, p_f = p - R_f pc
         tcp = robot.tcp_in_flange
@@ -243,20 +263,17 @@ def ik_rows(
     el = np.asarray(elbow, dtype=float)
     d1, d4, d5, d6 = robot.d[0], robot.d[3], robot.d[4], robot.d[5]
     a2, a3 = robot.a[1], robot.a[2]
-    alpha = robot.alpha
     # joint 1 from the wrist centre (origin of frame 5)
     p05x = p[0] - d6 * r[0, 2]
     p05y = p[1] - d6 * r[1, 2]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rho = np.hypot(p05x, p05y)
-        ratio = d4 / rho
-        ratio = np.where(np.abs(ratio) > 1.0 + slack, np.nan, np.clip(ratio, -1.0, 1.0))
-        q1 = np.arctan2(p05y, p05x) + sh * np.arccos(ratio) + np.pi / 2.0
+    rho = np.hypot(p05x, p05y)
+    ratio = d4 / rho
+    ratio = np.where(np.abs(ratio) > 1.0 + slack, np.nan, _unit_clip(ratio))
+    q1 = np.arctan2(p05y, p05x) + sh * np.arccos(ratio) + np.pi / 2.0
     s1, c1 = np.sin(q1), np.cos(q1)
     # joint 5 from the flange position
     c5 = (p[0] * s1 - p[1] * c1 - d4) / d6
-    with np.errstate(invalid="ignore"):
-        q5 = wr * np.where(np.abs(c5) > 1.0 + slack, np.nan, np.arccos(np.clip(c5, -1.0, 1.0)))
+    q5 = wr * np.where(np.abs(c5) > 1.0 + slack, np.nan, np.arccos(_unit_clip(c5)))
     s5, cos5 = np.sin(q5), np.cos(q5)
     # joint 6 from the rows of R06 (axes of the base expressed in the flange frame)
     sign5 = np.where(s5 < 0.0, -1.0, 1.0)
@@ -264,34 +281,50 @@ def ik_rows(
     den = (r[0, 0] * s1 - r[1, 0] * c1) * sign5
     q6 = np.where(np.abs(s5) < WRIST_SINGULARITY_SIN, 0.0, np.arctan2(num, den))
     s6, c6 = np.sin(q6), np.cos(q6)
-    # T14 = A1^-1 T (A5 A6)^-1: position R1^T (p - R R56^T p56 - p1) and first rotation
-    # column R1^T R (R56^T e_x); frame-1 z is the joint-2 axis, so the planar three-link
-    # problem lives in frame 1's x-y plane
-    r5 = _dh_rotation(cos5, s5, alpha[4])
-    r6 = _dh_rotation(c6, s6, alpha[5])
-    p5 = (robot.a[4] * cos5, robot.a[4] * s5, d5)
-    p6 = (robot.a[5] * c6, robot.a[5] * s6, d6)
-    r5t_p5 = _mat_t_vec(r5, p5)
-    u56 = _mat_t_vec(r6, tuple(r5t_p5[k] + p6[k] for k in range(3)))  # R56^T p56
-    e56 = _mat_t_vec(r6, r5[0])  # R56^T e_x: the first row of R5 R6
-    rows = [r[i] for i in range(3)]
-    w = [p[i] - _dot(rows[i], u56) - (d1 if i == 2 else 0.0) for i in range(3)]
-    r1 = _dh_rotation(c1, s1, alpha[0])
-    x14, y14 = _mat_t_vec(r1, w, components=2)
-    col = _mat_t_vec(r1, [_dot(rows[i], e56) for i in range(3)])
+    # frame 5 from the flange (joint 6 turns about z_5 = z_6): x_5 = c6 x_6 - s6 y_6,
+    # y_5 = s6 x_6 + c6 y_6 (= -z_4); frame 4's origin p_4 = p_5 - d5 z_4 = p_5 + d5 y_5, and
+    # its x axis x_4 = c5 x_5 - s5 z_5. Joints 2-4 turn about frame 1's z, so the planar
+    # problem lives in frame 1's x-y plane (x_1 = (c1, s1, 0), y_1 = base z): the position of
+    # frame 4 there (x14, y14) and the angle of x_4, q2 + q3 + q4 (cos c234, sin s234)
+    x6, y6, z6 = (r[:, 0], r[:, 1], r[:, 2])
+    y5 = [s6 * x6[i] + c6 * y6[i] for i in range(3)]
+    x14 = c1 * (p05x + d5 * y5[0]) + s1 * (p05y + d5 * y5[1])
+    y14 = p[2] - d6 * z6[2] + d5 * y5[2] - d1
+    x5 = [c6 * x6[i] - s6 * y6[i] for i in range(3)]
+    x4 = [cos5 * x5[i] - s5 * z6[i] for i in range(3)]
+    c234 = c1 * x4[0] + s1 * x4[1]
+    s234 = x4[2]
     c3 = (x14 * x14 + y14 * y14 - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
-    with np.errstate(invalid="ignore"):
-        q3 = el * np.where(np.abs(c3) > 1.0 + slack, np.nan, np.arccos(np.clip(c3, -1.0, 1.0)))
+    q3 = el * np.where(np.abs(c3) > 1.0 + slack, np.nan, np.arccos(_unit_clip(c3)))
     s3, cos3 = np.sin(q3), np.cos(q3)
     q2 = np.arctan2(y14, x14) - np.arctan2(a3 * s3, a2 + a3 * cos3)
-    # T34 = (A2 A3)^-1 T14: q4 from its first rotation column
-    col = _mat_t_vec(_dh_rotation(np.cos(q2), np.sin(q2), alpha[1]), col)
-    c34, s34 = _mat_t_vec(_dh_rotation(cos3, s3, alpha[2]), col, components=2)
+    # q4 = (q2 + q3 + q4) - (q2 + q3): x_4 turned back by q2 + q3
+    c2, s2 = np.cos(q2), np.sin(q2)
+    c23 = c2 * cos3 - s2 * s3
+    s23 = s2 * cos3 + c2 * s3
+    c34 = c234 * c23 + s234 * s23
+    s34 = s234 * c23 - c234 * s23
     q4 = np.arctan2(s34, c34)
-    sol = np.stack(np.broadcast_arrays(q1, q2, q3, q4, q5, q6))
-    bad = ~np.all(np.isfinite(sol), axis=0)
-    out = _wrap_ik(sol)
+    if trig is not None:
+        norm = np.hypot(c34, s34)
+        for k, (c, s) in enumerate(((c1, s1), (c2, s2), (cos3, s3), (c34 / norm, s34 / norm),
+                                    (cos5, s5), (c6, s6))):  # fmt: skip
+            trig[0, k], trig[1, k] = c, s
+    out = np.empty((6,) + p05x.shape)
+    for k, angle in enumerate((q1, q2, q3, q4, q5, q6)):
+        out[k] = angle
+    bad = ~np.all(np.isfinite(out), axis=0)
+    # every angle through the wrap, also q3 .. q6 (within [-pi, pi] already): its rounding of
+    # (x + pi) - pi is what the 4x4 IK always gave (ik_nearest's callers compare poses at a
+    # rotation by pi, where the rotation vector's sign follows the last bit)
+    out = _wrap_ik(out)
     out[:, bad] = np.nan
+    return out
+
+
+def _unit_clip(x: FloatArray) -> FloatArray:
+    """``np.clip(x, -1, 1)`` (the same floats, NaN kept) without its Python-level wrapper."""
+    out: FloatArray = np.minimum(np.maximum(x, -1.0), 1.0)
     return out
 
 
@@ -308,39 +341,6 @@ def _wrap_ik(angle: FloatArray) -> FloatArray:
         x = np.where(x >= 2.0 * np.pi, x - 2.0 * np.pi, x)
     out: FloatArray = x - np.pi
     return out
-
-
-_Entry = FloatArray | float
-
-
-def _dh_rotation(c: FloatArray, s: FloatArray, alpha: float) -> tuple[tuple[_Entry, ...], ...]:
-    """Rows of ``Rz(theta) Rx(alpha)`` from cos and sin of theta (arrays), alpha a number."""
-    ca, sa = float(np.cos(alpha)), float(np.sin(alpha))
-    return ((c, -s * ca, s * sa), (s, c * ca, -c * sa), (0.0, sa, ca))
-
-
-def _mat_t_vec(
-    m: tuple[tuple[_Entry, ...], ...], v: Sequence[_Entry], components: int = 3
-) -> list[FloatArray]:
-    """The first ``components`` entries of ``m^T v`` (rows of entries, a 3-vector of rows);
-    exact zeros of ``m`` are skipped."""
-    out = []
-    for k in range(components):
-        terms = [m[i][k] * v[i] for i in range(3) if not _is_zero(m[i][k])]
-        total = terms[0]
-        for term in terms[1:]:
-            total = total + term
-        out.append(np.asarray(total, dtype=float))
-    return out
-
-
-def _dot(a: Sequence[_Entry], b: Sequence[_Entry]) -> FloatArray:
-    """``sum_k a_k b_k`` of two 3-vectors of rows."""
-    return np.asarray(a[0] * b[0] + a[1] * b[1] + a[2] * b[2], dtype=float)
-
-
-def _is_zero(x: _Entry) -> bool:
-    return isinstance(x, float) and x == 0.0
 
 
 def _inverse_transform(t: FloatArray) -> FloatArray:

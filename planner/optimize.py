@@ -25,16 +25,19 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .bounds import MAX_DURATION_S
-from .feasibility import POWERS, UnitRatios, sorted_unique, span_velocity_peaks, unit_ratios
+from .feasibility import POWERS, UnitRatios, span_velocity_peak_max, unit_ratios
+from .ga_workers import ForkedShares, process_count
+from .hermite import rest_samples
 from .ik import Branch
 from .limits import Limits
 from .lp import solve_lp_sparse
-from .path import PathProblem, PathSamples, sample_parameters
+from .path import JointRows, PathProblem, PathSamples, sample_parameters
 from .spans import SpanRatios, span_intervals, span_unit_ratios
 
 FloatArray = NDArray[np.float64]
@@ -634,6 +637,9 @@ class GeneticSettings:
         penalty_s: added to the fitness of an infeasible individual, seconds (paper: 50).
         tournament_size: individuals per tournament.
         interval_bounds_s: (low, high) bounds of each interval, seconds.
+        workers: processes sharing each generation's joint stage (:mod:`planner.ga_workers`;
+            the same result for any number, at most 2 and the cores available); None:
+            ``URTRAJ_GA_WORKERS``, else 1 (this process only).
     """
 
     population: int = 40
@@ -643,8 +649,11 @@ class GeneticSettings:
     penalty_s: float = 50.0
     tournament_size: int = 2
     interval_bounds_s: tuple[float, float] = (0.3, 5.0)
+    workers: int | None = None
 
     def __post_init__(self) -> None:
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"GA workers must be >= 1 (1: none forked), got {self.workers}")
         if self.population < 4 or self.population % 2:
             raise ValueError(f"GA population must be an even number >= 4, got {self.population}")
         if self.generations < 1:
@@ -663,12 +672,13 @@ def ga_fitness(
     intervals_s: FloatArray,
     penalty_s: float,
     known: dict[bytes, bool] | None = None,
+    shares: Callable[..., FloatArray] | None = None,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Paper eq. 26 for a population (P, n-1) of intervals: (fitness (P,) s, feasible (P,)).
 
     Identical individuals are evaluated once; ``known`` (interval bytes -> feasible) holds the
     verdicts of earlier generations (tournament winners that skip crossover and mutation are
-    copies) and is updated with this one's.
+    copies) and is updated with this one's. ``shares``: see :func:`ga_verdicts`.
     """
     total = intervals_s.sum(axis=1)
     keys = [row.tobytes() for row in intervals_s]
@@ -680,7 +690,7 @@ def ga_fitness(
     if first:  # the new distinct rows in lexicographic order (as np.unique sorts them)
         idx = np.fromiter(first.values(), dtype=int, count=len(first))
         idx = idx[np.lexsort(intervals_s[idx].T[::-1])]
-        ok = ga_verdicts(evaluate, branch, intervals_s[idx])
+        ok = ga_verdicts(evaluate, branch, intervals_s[idx], shares)
         for i, verdict in zip(idx, ok, strict=True):
             cache[keys[i]] = bool(verdict)
     feasible = np.array([cache[key] for key in keys], dtype=bool)
@@ -693,50 +703,86 @@ CARTESIAN_STAGE: tuple[str, ...] = ("position_range", "cartesian_velocity",
                                     "cartesian_acceleration")  # fmt: skip
 
 
-def ga_verdicts(evaluate: Evaluator, branch: Branch, intervals_s: FloatArray) -> NDArray[np.bool_]:
+def ga_verdicts(
+    evaluate: Evaluator,
+    branch: Branch,
+    intervals_s: FloatArray,
+    shares: Callable[..., FloatArray] | None = None,
+) -> NDArray[np.bool_]:
     """Feasible or not (P,) for interval vectors (P, n-1) s in ``branch``: exactly
     ``evaluate(intervals / sums, [branch]).min_duration() <= sums``, decided in two stages.
 
-    In ``exact`` mode the pose-space spline of every vector is sampled once and its Cartesian
-    rows (:data:`CARTESIAN_STAGE`, no IK) give a least duration ``t_cart``: the least duration
-    over all rows is at least that, so a vector with ``t_cart > sum`` is infeasible whatever
-    its joint rows are. Only the others get the IK, the joint rates and the other rows, on
-    the same samples (the spline is not recomputed), and the larger of the two least
-    durations (the maximum over all rows, as :meth:`UnitRatios.min_duration`). The verdicts
-    are the whole evaluation's, each vector counts as one evaluation; ``hull`` mode
-    evaluates everything at once.
+    In ``exact`` mode the pose-space spline of every vector is sampled once (a cubic ``rest``
+    spline in its Hermite form, :mod:`planner.hermite`, the same samples to rounding) and its
+    Cartesian rows (:data:`CARTESIAN_STAGE`, no IK) give a least duration ``t_cart``: the
+    least duration over all rows is at least that, so a vector with ``t_cart > sum`` is
+    infeasible whatever its joint rows are. Only the others get the IK, the joint rates and
+    the other rows, on the same samples (the spline is not recomputed), and the larger of the
+    two least durations (the maximum over all rows, as :meth:`UnitRatios.min_duration`). The
+    verdicts are the whole evaluation's, each vector counts as one evaluation; ``hull`` mode
+    evaluates everything at once. ``shares``: :func:`_joint_stage` of this problem and branch
+    spread over processes (:class:`planner.ga_workers.ForkedShares`; the same floats).
     """
     sums = intervals_s.sum(axis=1)
     ratios = intervals_s / sums[:, None]
     if evaluate.mode != "exact":
         return np.asarray(evaluate(ratios, [branch]).min_duration() <= sums)
     problem, limits = evaluate.problem, evaluate.limits
-    knots, ctrl, bp = problem.spline(ratios)
-    u = sample_parameters(bp, evaluate.per_span)
-    derivs = problem.pose_derivatives(knots, ctrl, u)
-    t_cart = _cartesian_least_duration(problem, u, knots, derivs, limits)
+    plain = _plain(limits)
+    if plain and problem.is_rest_cubic and not problem.with_jerk:
+        # the spline's Hermite form (planner.hermite): no control points needed
+        knots, key_u, bp = problem.knots_and_keys(ratios)
+        u = sample_parameters(bp, evaluate.per_span)
+        derivs: Sequence[FloatArray] = rest_samples(key_u, problem.key_points, evaluate.per_span)
+    else:  # (the control points: the joint stage of other limits takes whole PathSamples)
+        knots, ctrl, bp = problem.spline(ratios)
+        u = sample_parameters(bp, evaluate.per_span)
+        derivs = problem.pose_derivatives(knots, ctrl, u)
+    t_cart = _cartesian_least_duration(problem, u, evaluate.per_span, derivs, limits)
     feasible = np.zeros(sums.shape, dtype=bool)
     evaluate.evaluations += sums.size
     rest = np.flatnonzero(~(t_cart > sums))
     group = max(1, EVALUATION_CHUNK_SAMPLES // u.shape[1])
-    plain = (
-        limits.safety is None and limits.cartesian_jerk is None and limits.joint_jerk_rad_s3 is None
-    )
     for lo in range(0, rest.size, group):
         idx = rest[lo : lo + group]
         whole = idx.size == sums.size  # every vector passed: no gathers
-        samples = problem.evaluate(
-            knots if whole else knots[idx], ctrl if whole else ctrl[idx],
-            u if whole else u[idx], [branch] * idx.size, evaluate.q_reference, paired=True,
-            derivs=derivs if whole else [d[idx] for d in derivs],
-        )  # fmt: skip
+        part = derivs if whole else [d[idx] for d in derivs]
         if plain:  # the three joint rows only: their maxima, without where they are
-            t_joint = _joint_least_duration(problem, samples, limits)
+            u_part = u if whole else u[idx]
+            if shares is None:
+                t_joint = _joint_stage(
+                    problem, limits, branch, evaluate.q_reference, u_part, *part[:3]
+                )
+            else:
+                t_joint = shares(u_part, *part[:3])
         else:
+            samples = problem.evaluate(
+                knots if whole else knots[idx], ctrl if whole else ctrl[idx],
+                u if whole else u[idx], [branch] * idx.size, evaluate.q_reference, paired=True,
+                derivs=part,
+            )  # fmt: skip
             joint = unit_ratios(problem, samples, limits, evaluate.mode, cartesian=False)
             t_joint = joint.min_duration()
         feasible[idx] = np.maximum(t_cart[idx], t_joint) <= sums[idx]
     return feasible
+
+
+def _plain(limits: Limits) -> bool:
+    """No jerk or safety limits: the joint stage is the three joint rows."""
+    return (
+        limits.safety is None and limits.cartesian_jerk is None and limits.joint_jerk_rad_s3 is None
+    )
+
+
+def _joint_stage(
+    problem: PathProblem, limits: Limits, branch: Branch, q_reference: FloatArray | None,
+    u: FloatArray, pose: FloatArray, pose_d: FloatArray, pose_dd: FloatArray,
+) -> FloatArray:  # fmt: skip
+    """The joint stage of :func:`ga_verdicts` (plain limits): least duration (batch,) s of the
+    joint rows of pose samples (batch, S, 6) (orders 0-2) at ``u`` (batch, S) in ``branch``."""
+    joints = problem.joint_rows(pose, pose_d, pose_dd, [branch] * u.shape[0], q_reference,
+                                paired=True)  # fmt: skip
+    return _joint_least_duration(problem, u, joints, limits)
 
 
 def _worst(per_sample: FloatArray) -> FloatArray:
@@ -758,19 +804,19 @@ def _least_from(worst: dict[str, FloatArray], shape: tuple[int, ...]) -> FloatAr
 
 
 def _cartesian_least_duration(
-    problem: PathProblem, u: FloatArray, knots: FloatArray, derivs: Sequence[FloatArray],
+    problem: PathProblem, u: FloatArray, per_span: int, derivs: Sequence[FloatArray],
     limits: Limits,
 ) -> FloatArray:  # fmt: skip
     """Least duration (batch,) s over the rows of :data:`CARTESIAN_STAGE` (the maxima of
     :func:`planner.feasibility.cartesian_ratios`, without where they are; NaN counts as inf)
-    of pose samples ``derivs`` (orders 0-2, (batch, S, 6) each) at ``u`` (batch, S)."""
+    of pose samples ``derivs`` (orders 0-2, (batch, S, 6) each) at ``u`` (batch, S), the
+    samples of :func:`sample_parameters` with ``per_span`` per knot span (every breakpoint
+    is sample ``k * per_span``)."""
     pose, pose_d, pose_dd = derivs[:3]
     velocity = np.max(np.abs(pose_d) / limits.cartesian_velocity, axis=-2)  # (batch, 6)
     if problem.degree == 3:  # the cubic spans' closed-form peaks (breakpoints are samples)
-        is_bp = np.isin(u[0], sorted_unique(knots[0]))
-        peaks, _ = span_velocity_peaks(
-            u[:, is_bp], pose_d[:, is_bp, :], pose_dd[:, is_bp, :], limits
-        )
+        bp = slice(None, None, per_span)
+        peaks = span_velocity_peak_max(u[:, bp], pose_d[:, bp, :], pose_dd[:, bp, :], limits)
         velocity = np.where(peaks > velocity, peaks, velocity)
     worst_v = np.max(velocity, axis=-1)
     worst = {
@@ -781,17 +827,36 @@ def _cartesian_least_duration(
     return _least_from(worst, pose.shape[:1])
 
 
-def _joint_least_duration(problem: PathProblem, samples: PathSamples, limits: Limits) -> FloatArray:
+def _joint_least_duration(
+    problem: PathProblem, u: FloatArray, joints: JointRows, limits: Limits
+) -> FloatArray:
     """Least duration (batch,) s over the joint rows of :func:`planner.feasibility.unit_ratios`
-    (position, velocity, acceleration; no jerk or safety limits), inf for invalid paths."""
+    (position, velocity, acceleration; no jerk or safety limits) of the joints of paths
+    sampled at ``u`` (batch, S) (:meth:`PathProblem.joint_rows`), inf for invalid paths (as
+    :meth:`PathProblem.evaluate` decides them)."""
     lo, hi = problem.robot.joint_min, problem.robot.joint_max
     centre, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
+    shape = joints.q.shape
     worst = {
-        "joint_position": _worst(np.abs(samples.q - centre) / half),
-        "joint_velocity": _worst(np.abs(samples.q_d) / limits.joint_velocity_rad_s),
-        "joint_acceleration": _worst(np.abs(samples.q_dd) / limits.joint_acceleration_rad_s2),
+        "joint_position": _worst_rows(
+            np.abs(joints.q - centre[:, None, None]) / half[:, None, None]
+        ),
+        "joint_velocity": _worst_rows(
+            np.abs(joints.q_d.reshape(shape)) / limits.joint_velocity_rad_s[:, None, None]
+        ),
+        "joint_acceleration": _worst_rows(
+            np.abs(joints.q_dd.reshape(shape)) / limits.joint_acceleration_rad_s2[:, None, None]
+        ),
     }
-    return np.where(samples.valid, _least_from(worst, samples.valid.shape), np.inf)
+    valid = np.logical_and.reduce(problem.validity_rows(u, joints))
+    return np.where(valid, _least_from(worst, valid.shape), np.inf)
+
+
+def _worst_rows(per_sample: FloatArray) -> FloatArray:
+    """:func:`_worst` of component-major ratios (axes, batch, S) -> (batch,) (the maximum
+    along the contiguous sample axis first)."""
+    worst = np.max(np.max(per_sample, axis=2), axis=0)
+    return np.where(np.isnan(worst), np.inf, worst)
 
 
 def optimize_ga(
@@ -803,12 +868,36 @@ def optimize_ga(
     progress: Callable[[int, float], None] | None = None,
 ) -> OptimizationResult:
     """The paper's genetic algorithm: real-coded, tournament selection, blend crossover,
-    uniform-reset mutation, elitism of one; seeded and reproducible."""
+    uniform-reset mutation, elitism of one; seeded and reproducible. Where the joint stage
+    is elementwise (``exact`` mode, no jerk or safety limits, a nominal UR table) it can be
+    shared with a forked worker (``settings.workers``, :mod:`planner.ga_workers`; off by
+    default): the same result to the last bit with any number."""
+    problem, limits = evaluate.problem, evaluate.limits
+    processes = 1
+    if evaluate.mode == "exact" and _plain(limits) and problem.robot.has_ur_structure:
+        # the joint stage is elementwise numpy there (no LAPACK in a forked child)
+        processes = process_count(settings.workers)
+    if processes == 1:
+        return _optimize_ga(evaluate, branch, n_intervals, seed, settings, progress, None)
+    stage = partial(_joint_stage, problem, limits, branch, evaluate.q_reference)
+    with ForkedShares(stage, processes) as shares:
+        return _optimize_ga(evaluate, branch, n_intervals, seed, settings, progress, shares)
+
+
+def _optimize_ga(
+    evaluate: Evaluator,
+    branch: Branch,
+    n_intervals: int,
+    seed: int,
+    settings: GeneticSettings,
+    progress: Callable[[int, float], None] | None,
+    shares: Callable[..., FloatArray] | None,
+) -> OptimizationResult:
     rng = np.random.default_rng(seed)
     lo, hi = settings.interval_bounds_s
     pop = rng.uniform(lo, hi, size=(settings.population, n_intervals))
     known: dict[bytes, bool] = {}
-    fit, feas = ga_fitness(evaluate, branch, pop, settings.penalty_s, known)
+    fit, feas = ga_fitness(evaluate, branch, pop, settings.penalty_s, known, shares)
     history = []
     for gen in range(settings.generations):
         # tournament selection
@@ -831,7 +920,9 @@ def optimize_ga(
         children = np.clip(children, lo, hi)
         if len(known) > 4 * settings.population:  # keep the last generations' verdicts only
             known = dict(list(known.items())[-2 * settings.population :])
-        child_fit, child_feas = ga_fitness(evaluate, branch, children, settings.penalty_s, known)
+        child_fit, child_feas = ga_fitness(
+            evaluate, branch, children, settings.penalty_s, known, shares
+        )
         # elitism: the best individual so far replaces the worst child
         elite = int(np.argmin(fit))
         worst = int(np.argmax(child_fit))
