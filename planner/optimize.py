@@ -25,14 +25,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .bounds import MAX_DURATION_S
 from .feasibility import POWERS, UnitRatios, span_velocity_peak_max, unit_ratios
-from .ga_workers import ForkedShares, process_count
 from .hermite import rest_samples
 from .ik import Branch
 from .limits import Limits
@@ -637,9 +635,6 @@ class GeneticSettings:
         penalty_s: added to the fitness of an infeasible individual, seconds (paper: 50).
         tournament_size: individuals per tournament.
         interval_bounds_s: (low, high) bounds of each interval, seconds.
-        workers: processes sharing each generation's joint stage (:mod:`planner.ga_workers`;
-            the same result for any number, at most 2 and the cores available); None:
-            ``URTRAJ_GA_WORKERS``, else 1 (this process only).
     """
 
     population: int = 40
@@ -649,11 +644,8 @@ class GeneticSettings:
     penalty_s: float = 50.0
     tournament_size: int = 2
     interval_bounds_s: tuple[float, float] = (0.3, 5.0)
-    workers: int | None = None
 
     def __post_init__(self) -> None:
-        if self.workers is not None and self.workers < 1:
-            raise ValueError(f"GA workers must be >= 1 (1: none forked), got {self.workers}")
         if self.population < 4 or self.population % 2:
             raise ValueError(f"GA population must be an even number >= 4, got {self.population}")
         if self.generations < 1:
@@ -672,13 +664,12 @@ def ga_fitness(
     intervals_s: FloatArray,
     penalty_s: float,
     known: dict[bytes, bool] | None = None,
-    shares: Callable[..., FloatArray] | None = None,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Paper eq. 26 for a population (P, n-1) of intervals: (fitness (P,) s, feasible (P,)).
 
     Identical individuals are evaluated once; ``known`` (interval bytes -> feasible) holds the
     verdicts of earlier generations (tournament winners that skip crossover and mutation are
-    copies) and is updated with this one's. ``shares``: see :func:`ga_verdicts`.
+    copies) and is updated with this one's.
     """
     total = intervals_s.sum(axis=1)
     keys = [row.tobytes() for row in intervals_s]
@@ -690,7 +681,7 @@ def ga_fitness(
     if first:  # the new distinct rows in lexicographic order (as np.unique sorts them)
         idx = np.fromiter(first.values(), dtype=int, count=len(first))
         idx = idx[np.lexsort(intervals_s[idx].T[::-1])]
-        ok = ga_verdicts(evaluate, branch, intervals_s[idx], shares)
+        ok = ga_verdicts(evaluate, branch, intervals_s[idx])
         for i, verdict in zip(idx, ok, strict=True):
             cache[keys[i]] = bool(verdict)
     feasible = np.array([cache[key] for key in keys], dtype=bool)
@@ -707,7 +698,6 @@ def ga_verdicts(
     evaluate: Evaluator,
     branch: Branch,
     intervals_s: FloatArray,
-    shares: Callable[..., FloatArray] | None = None,
 ) -> NDArray[np.bool_]:
     """Feasible or not (P,) for interval vectors (P, n-1) s in ``branch``: exactly
     ``evaluate(intervals / sums, [branch]).min_duration() <= sums``, decided in two stages.
@@ -720,8 +710,7 @@ def ga_verdicts(
     the other rows, on the same samples (the spline is not recomputed), and the larger of the
     two least durations (the maximum over all rows, as :meth:`UnitRatios.min_duration`). The
     verdicts are the whole evaluation's, each vector counts as one evaluation; ``hull`` mode
-    evaluates everything at once. ``shares``: :func:`_joint_stage` of this problem and branch
-    spread over processes (:class:`planner.ga_workers.ForkedShares`; the same floats).
+    evaluates everything at once.
     """
     sums = intervals_s.sum(axis=1)
     ratios = intervals_s / sums[:, None]
@@ -749,12 +738,7 @@ def ga_verdicts(
         part = derivs if whole else [d[idx] for d in derivs]
         if plain:  # the three joint rows only: their maxima, without where they are
             u_part = u if whole else u[idx]
-            if shares is None:
-                t_joint = _joint_stage(
-                    problem, limits, branch, evaluate.q_reference, u_part, *part[:3]
-                )
-            else:
-                t_joint = shares(u_part, *part[:3])
+            t_joint = _joint_stage(problem, limits, branch, evaluate.q_reference, u_part, *part[:3])
         else:
             samples = problem.evaluate(
                 knots if whole else knots[idx], ctrl if whole else ctrl[idx],
@@ -868,36 +852,12 @@ def optimize_ga(
     progress: Callable[[int, float], None] | None = None,
 ) -> OptimizationResult:
     """The paper's genetic algorithm: real-coded, tournament selection, blend crossover,
-    uniform-reset mutation, elitism of one; seeded and reproducible. Where the joint stage
-    is elementwise (``exact`` mode, no jerk or safety limits, a nominal UR table) it can be
-    shared with a forked worker (``settings.workers``, :mod:`planner.ga_workers`; off by
-    default): the same result to the last bit with any number."""
-    problem, limits = evaluate.problem, evaluate.limits
-    processes = 1
-    if evaluate.mode == "exact" and _plain(limits) and problem.robot.has_ur_structure:
-        # the joint stage is elementwise numpy there (no LAPACK in a forked child)
-        processes = process_count(settings.workers)
-    if processes == 1:
-        return _optimize_ga(evaluate, branch, n_intervals, seed, settings, progress, None)
-    stage = partial(_joint_stage, problem, limits, branch, evaluate.q_reference)
-    with ForkedShares(stage, processes) as shares:
-        return _optimize_ga(evaluate, branch, n_intervals, seed, settings, progress, shares)
-
-
-def _optimize_ga(
-    evaluate: Evaluator,
-    branch: Branch,
-    n_intervals: int,
-    seed: int,
-    settings: GeneticSettings,
-    progress: Callable[[int, float], None] | None,
-    shares: Callable[..., FloatArray] | None,
-) -> OptimizationResult:
+    uniform-reset mutation, elitism of one; seeded and reproducible."""
     rng = np.random.default_rng(seed)
     lo, hi = settings.interval_bounds_s
     pop = rng.uniform(lo, hi, size=(settings.population, n_intervals))
     known: dict[bytes, bool] = {}
-    fit, feas = ga_fitness(evaluate, branch, pop, settings.penalty_s, known, shares)
+    fit, feas = ga_fitness(evaluate, branch, pop, settings.penalty_s, known)
     history = []
     for gen in range(settings.generations):
         # tournament selection
@@ -920,9 +880,7 @@ def _optimize_ga(
         children = np.clip(children, lo, hi)
         if len(known) > 4 * settings.population:  # keep the last generations' verdicts only
             known = dict(list(known.items())[-2 * settings.population :])
-        child_fit, child_feas = ga_fitness(
-            evaluate, branch, children, settings.penalty_s, known, shares
-        )
+        child_fit, child_feas = ga_fitness(evaluate, branch, children, settings.penalty_s, known)
         # elitism: the best individual so far replaces the worst child
         elite = int(np.argmin(fit))
         worst = int(np.argmax(child_fit))
