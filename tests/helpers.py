@@ -7,6 +7,7 @@ import numpy as np
 from planner.ik import ALL_BRANCHES, ik_branch
 from planner.kinematics import forward_kinematics, jacobian, tcp_pose_rotvec
 from planner.limits import Limits
+from planner.path import PathProblem, key_points_in_pose_space
 from planner.robot import RobotModel
 from planner.scenario import Scenario
 from planner.trajectory import Trajectory
@@ -135,3 +136,10 @@ def assert_every_sample_within_jerk_limits(
         p = traj.pose[:, :axes]
         third = np.abs(p[3:] - 3 * p[2:-1] + 3 * p[1:-2] - p[:-3]) / dt**3
         assert np.all(third <= lim.cartesian_jerk[:axes] * (1 + 1e-3)), third.max(axis=0)
+
+
+def jerk_problem(scen: Scenario, degree: int, extra: int, end: str) -> PathProblem:
+    """The path problem (with jerk) of a scenario's key poses: spline ``degree``, ``extra``
+    knots per interval, end condition ``end``."""
+    points = key_points_in_pose_space(scen.rotation, scen.key_poses)
+    return PathProblem(scen.robot, scen.rotation, points, end, degree, extra, with_jerk=True)

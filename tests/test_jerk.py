@@ -9,11 +9,14 @@ import pytest
 from planner.feasibility import unit_ratios
 from planner.ik import Branch
 from planner.orientation import angular_rate_matrix_ddot, angular_rate_matrix_dot
-from planner.path import PathProblem, key_points_in_pose_space
 from planner.plan import PlanOptions, plan
 from planner.scenario import Scenario, load_scenario
 from planner.smooth_terms import fit_control_points, joint_gradient, quantities
-from tests.helpers import assert_every_sample_within_jerk_limits, assert_every_sample_within_limits
+from tests.helpers import (
+    assert_every_sample_within_jerk_limits,
+    assert_every_sample_within_limits,
+    jerk_problem,
+)
 
 RATIOS = np.array([0.2, 0.15, 0.2, 0.25, 0.2])
 BRANCH = Branch.from_index(4)  # the paper's branch
@@ -22,11 +25,6 @@ BRANCH = Branch.from_index(4)  # the paper's branch
 @pytest.fixture(scope="module")
 def paper() -> Scenario:
     return load_scenario("paper")
-
-
-def _problem(scen: Scenario, degree: int, extra: int, end: str) -> PathProblem:
-    points = key_points_in_pose_space(scen.rotation, scen.key_poses)
-    return PathProblem(scen.robot, scen.rotation, points, end, degree, extra, with_jerk=True)
 
 
 @pytest.mark.parametrize("rotation", ["rotvec", "xyz", "rpy"])
@@ -61,7 +59,7 @@ def test_rotvec_ddot_series_meets_the_closed_form_at_the_switch() -> None:
 def test_joint_and_pose_jerk_match_finite_differences(
     paper: Scenario, degree: int, extra: int, end: str
 ) -> None:
-    problem = _problem(paper, degree, extra, end)
+    problem = jerk_problem(paper, degree, extra, end)
     knots, ctrl, _ = problem.spline(RATIOS[None])
     u = np.linspace(0.013, 0.987, 60)
     h = 1e-5
@@ -76,8 +74,8 @@ def test_joint_and_pose_jerk_match_finite_differences(
 
 
 def test_smooth_joint_gradients_match_finite_differences(paper: Scenario) -> None:
-    cubic = _problem(paper, 3, 0, "rest")
-    problem = _problem(paper, 5, 2, "rest-smooth")
+    cubic = jerk_problem(paper, 3, 0, "rest")
+    problem = jerk_problem(paper, 5, 2, "rest-smooth")
     ctrl = fit_control_points(cubic, problem, RATIOS)
     rng = np.random.default_rng(5)
     n_s = 40
@@ -104,7 +102,7 @@ def test_smooth_joint_gradients_match_finite_differences(paper: Scenario) -> Non
 
 def test_jerk_ratios_scale_with_1_over_t_cubed_and_hull_bounds_them() -> None:
     scen = load_scenario("paper-smooth")
-    problem = _problem(scen, 3, 0, scen.end_condition)
+    problem = jerk_problem(scen, 3, 0, scen.end_condition)
     s = problem.sample(RATIOS[None], 24, [BRANCH])
     exact = unit_ratios(problem, s, scen.limits, "exact")
     hull = unit_ratios(problem, s, scen.limits, "hull")

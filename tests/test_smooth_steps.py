@@ -15,7 +15,6 @@ import pytest
 from planner.ik import Branch
 from planner.jerk import joint_jet, joint_jet_partials
 from planner.optimize import ratios_from_log
-from planner.path import PathProblem, key_points_in_pose_space
 from planner.plan import PlanOptions, plan
 from planner.scenario import Scenario, load_scenario
 from planner.smooth import _part_of_step
@@ -26,7 +25,7 @@ from planner.smooth_terms import (
     local_maxima,
     quantities,
 )
-from tests.helpers import assert_every_sample_within_limits
+from tests.helpers import assert_every_sample_within_limits, jerk_problem
 
 REFERENCE = Path(__file__).resolve().parents[1] / "benchmarks" / "plan_reference.json"
 RATIOS = np.array([0.2, 0.15, 0.2, 0.25, 0.2])
@@ -38,17 +37,12 @@ def paper() -> Scenario:
     return load_scenario("paper")
 
 
-def _problem(scen: Scenario, degree: int, extra: int, end: str) -> PathProblem:
-    points = key_points_in_pose_space(scen.rotation, scen.key_poses)
-    return PathProblem(scen.robot, scen.rotation, points, end, degree, extra, with_jerk=True)
-
-
 @pytest.mark.parametrize(("degree", "extra", "end"), [(5, 2, "rest-smooth"), (3, 1, "rest")])
 def test_joint_log_ratio_gradients_match_finite_differences_of_the_whole_evaluation(
     paper: Scenario, degree: int, extra: int, end: str
 ) -> None:
-    cubic = _problem(paper, 3, 0, "rest")
-    problem = _problem(paper, degree, extra, end)
+    cubic = jerk_problem(paper, 3, 0, "rest")
+    problem = jerk_problem(paper, degree, extra, end)
     ctrl = fit_control_points(cubic, problem, RATIOS)
     rng = np.random.default_rng(11)
     n_s = 50
@@ -89,8 +83,8 @@ def test_column_maxima_are_each_columns_local_maxima() -> None:
 
 
 def test_jet_partials_are_the_forward_differences_of_the_whole_joint_jet(paper: Scenario) -> None:
-    cubic = _problem(paper, 3, 0, "rest")
-    problem = _problem(paper, 5, 2, "rest-smooth")
+    cubic = jerk_problem(paper, 3, 0, "rest")
+    problem = jerk_problem(paper, 5, 2, "rest-smooth")
     ctrl = fit_control_points(cubic, problem, RATIOS)
     rng = np.random.default_rng(4)
     n_s = 30
@@ -118,8 +112,8 @@ def test_jet_partials_are_the_forward_differences_of_the_whole_joint_jet(paper: 
 
 
 def test_a_backtracked_point_keeps_the_key_poses_and_lies_on_the_step(paper: Scenario) -> None:
-    cubic = _problem(paper, 3, 0, "rest")
-    problem = _problem(paper, 5, 2, "rest-smooth")
+    cubic = jerk_problem(paper, 3, 0, "rest")
+    problem = jerk_problem(paper, 5, 2, "rest-smooth")
     ctrl0 = fit_control_points(cubic, problem, RATIOS)
     x0 = np.log(RATIOS[1:] / RATIOS[0])
     rng = np.random.default_rng(8)
