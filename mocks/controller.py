@@ -104,6 +104,11 @@ _DIGITAL_OUTPUT_FIELDS = tuple(
     for prefix, shift in (("standard", 0), ("configurable", 8), ("tool", 16))
 )
 """RTDE input mask and level fields of the digital outputs, with each bank's bit offset."""
+_OUTPUT_CONTROL_INPUTS = frozenset(
+    [mask for mask, _, _ in _DIGITAL_OUTPUT_FIELDS]
+    + ["standard_analog_output_mask", "speed_slider_mask"]
+)
+"""The input fields without which a package changes no output (:meth:`Controller.apply_inputs`)."""
 
 NEAR_PI_TRACE = -1.0 + 1e-6
 """Below this rotation-matrix trace the rotation is within ~1e-3 rad of a half turn, where the
@@ -299,6 +304,8 @@ class Controller:
         """Write a client's input package: registers directly, digital/analog outputs masked."""
         self.values.update(values)
         self.kick_watchdog(values, arrival_ns)
+        if _OUTPUT_CONTROL_INPUTS.isdisjoint(values):  # registers only (a servo stream)
+            return  # no mask, no slider: no output changes
         bits = int(self.values["actual_digital_output_bits"])  # type: ignore[call-overload]
         for mask_name, level_name, shift in _DIGITAL_OUTPUT_FIELDS:
             mask = values.get(mask_name)
@@ -496,15 +503,19 @@ class Controller:
         lost target at ``arrival_ns`` (the replacing setpoint's arrival, monotonic ns; default
         the last tick's time) and counted in :attr:`overwritten`.
         """
-        q = np.array(q_rad, dtype=float)
         if not isinstance(self.motion, ServoTarget):
             self.safety.start_servo_stream(self.target_q, self.target_qd)
         violation = self.safety.check_setpoint(
-            q, servo_time_s, tolerate_undone_steps=tolerate_undone_steps
+            q_rad, servo_time_s, tolerate_undone_steps=tolerate_undone_steps
         )
         if violation is not None:
             self.protective_stop(f"Invalid setpoints: {violation.describe()}")
             return False
+        # the checker's own float array of q_rad (an accepted setpoint is its last one): one
+        # conversion per setpoint, not two; nothing changes it in place afterwards
+        q = self.safety.last_setpoint
+        if q is None:  # unreachable: an accepted setpoint is remembered
+            raise RuntimeError("the safety check accepted a setpoint it did not keep")
         self._checked_setpoint = q
         self._adopt_servo(q, self.now_ns if arrival_ns is None else arrival_ns)
         return True

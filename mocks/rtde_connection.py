@@ -181,6 +181,8 @@ class InputOwnership:
 
 _DATA_PACKAGE = int(MessageType.DATA_PACKAGE)
 _V2_DECODERS = client_decoders(PROTOCOL_VERSION)
+_INPUT_HEADER_BYTES = HEADER_SIZE_BYTES + 1
+"""Size, type and recipe id: what precedes a protocol 2 input package's values."""
 
 
 class RtdeServerConnection:
@@ -258,6 +260,30 @@ class RtdeServerConnection:
                 continue
             events.extend(self._handle(message, arrival_ns))
         return events
+
+    def input_values(self, data: bytes) -> dict[str, object] | None:
+        """The decoded values when ``data`` is exactly one whole input package of a known
+        recipe (protocol 2) and no partial frame is pending: the streaming case, one read
+        per package. Else None, and nothing is consumed: :meth:`receive_data` takes ``data``.
+
+        The values equal those of :meth:`receive_data`'s :class:`InputReceived` for the same
+        bytes (tested on random recipes and streams); no frame, event or list is made.
+        """
+        if (
+            len(data) < _INPUT_HEADER_BYTES
+            or data[2] != _DATA_PACKAGE
+            or (data[0] << 8 | data[1]) != len(data)
+            or self._decoders is not _V2_DECODERS
+            or self._decoder.pending_bytes
+        ):
+            return None
+        recipe = self.input_recipes.get(data[3])
+        if recipe is None:
+            return None
+        try:
+            return recipe.unpack_values(data[_INPUT_HEADER_BYTES:])
+        except struct.error:
+            return None  # receive_data reports it
 
     def close(self) -> None:
         """Release the inputs this connection owned."""

@@ -21,6 +21,7 @@ control period. The joint range is checked for every target and every setpoint.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -188,6 +189,9 @@ class ServoSetpointChecker:
         self._last_qd: FloatArray = np.zeros(6)
         self._qd_before_step: FloatArray | None = None  # a provisional velocity step
         self._limit_lists: tuple[list[float], list[float], list[float]] | None = None
+        self._last_lists: tuple[list[float], list[float]] | None = None
+        """``_last_q`` and ``_last_qd`` as float lists when the fast path set them (None:
+        converted from the arrays on the next check)."""
 
     @property
     def last_setpoint(self) -> FloatArray | None:
@@ -199,10 +203,12 @@ class ServoSetpointChecker:
         self._last_q = np.array(q_rad, dtype=float)
         self._last_qd = np.zeros(6) if qd_rad_s is None else np.array(qd_rad_s, dtype=float)
         self._qd_before_step = None
+        self._last_lists = None
 
     def check(
-        self, q_rad: FloatArray, servo_time_s: float, *, tolerate_undone_steps: bool = False
-    ) -> SetpointViolation | None:
+        self, q_rad: FloatArray | Sequence[float], servo_time_s: float, *,
+        tolerate_undone_steps: bool = False,
+    ) -> SetpointViolation | None:  # fmt: skip
         """Check setpoint ``q_rad`` (6,) held for ``servo_time_s``; remember it if accepted.
 
         With ``tolerate_undone_steps``, a velocity step above the acceleration limit is
@@ -216,10 +222,12 @@ class ServoSetpointChecker:
             raise ValueError(f"servo time must be finite and > 0, got {servo_time_s}")
         q = np.array(q_rad, dtype=float)
         if self._last_q is not None and self._qd_before_step is None:
-            qd_fast = self._within_limits(q.tolist(), servo_time_s)
+            q_list = q.tolist()
+            qd_fast = self._within_limits(q_list, servo_time_s)
             if qd_fast is not None:  # the common case, decided in floats (see _within_limits)
                 self._last_q = q
                 self._last_qd = np.array(qd_fast)
+                self._last_lists = (q_list, qd_fast)  # the very floats of both arrays
                 return None
         violation = self.limits.position_violation(q)
         if violation is not None:
@@ -245,6 +253,7 @@ class ServoSetpointChecker:
                 self._qd_before_step = self._last_qd
         self._last_q = q
         self._last_qd = qd
+        self._last_lists = None
         return None
 
     def _within_limits(self, q: list[float], servo_time_s: float) -> list[float] | None:
@@ -263,9 +272,12 @@ class ServoSetpointChecker:
             )  # fmt: skip
         lo, hi, vmax = self._limit_lists
         amax = lim.acceleration_limit_rad_s2
-        last = self._last_q.tolist()  # type: ignore[union-attr]
+        lists = self._last_lists
+        if lists is None:
+            lists = (self._last_q.tolist(), self._last_qd.tolist())  # type: ignore[union-attr]
+        last, last_qd = lists
         qd = [(a - b) / servo_time_s for a, b in zip(q, last, strict=True)]
-        for x, x0, x1, v, v0, vm in zip(q, lo, hi, qd, self._last_qd.tolist(), vmax, strict=True):
+        for x, x0, x1, v, v0, vm in zip(q, lo, hi, qd, last_qd, vmax, strict=True):
             if not (x0 <= x <= x1 and abs(v) <= vm and abs(v - v0) / servo_time_s <= amax):
                 return None
         return qd
@@ -288,9 +300,16 @@ class MotionSafety:
         """A servo stream begins at the current target ``q_rad`` moving at ``qd_rad_s`` (6,)."""
         self._servo.reset(q_rad, qd_rad_s)
 
+    @property
+    def last_setpoint(self) -> FloatArray | None:
+        """The stream's last accepted servo setpoint, rad (6,) (the checker's own array of
+        what :meth:`check_setpoint` was given), or None before the first."""
+        return self._servo.last_setpoint
+
     def check_setpoint(
-        self, q_rad: FloatArray, servo_time_s: float, *, tolerate_undone_steps: bool = False
-    ) -> SetpointViolation | None:
+        self, q_rad: FloatArray | Sequence[float], servo_time_s: float, *,
+        tolerate_undone_steps: bool = False,
+    ) -> SetpointViolation | None:  # fmt: skip
         """Check the next servo setpoint ``q_rad`` (6,) of the stream, held ``servo_time_s``
         (see :meth:`ServoSetpointChecker.check` for ``tolerate_undone_steps``)."""
         return self._servo.check(q_rad, servo_time_s, tolerate_undone_steps=tolerate_undone_steps)

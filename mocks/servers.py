@@ -363,6 +363,10 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
         transport = self.transport
         if transport is None:
             return
+        values = self.conn.input_values(data)  # one whole input package: the streaming case
+        if values is not None:
+            self.runtime.on_rtde_input(values, arrival_ns)
+            return
         for event in self.conn.receive_data(data, arrival_ns):
             if isinstance(event, InputReceived):  # the streaming case first
                 self.runtime.on_rtde_input(event.values, event.arrival_ns)

@@ -63,6 +63,12 @@ ASYNC_RUNNING = 32768
 PATH_COMMAND_NAMES = {"movej": "moveJ_path", "movel": "moveL_path", "movep": "moveP_path"}
 """Recorded command name of each waypoint of an injected path."""
 READY, DONE = 1, 2
+_SETPOINT_LAYOUTS = {
+    cmd: (COMMAND_NAMES.get(cmd, f"cmd{cmd}"), SETPOINT_KIND[cmd], PARAMETER_NAMES.get(cmd, ()))
+    for cmd in SETPOINT_COMMANDS
+}
+"""Recorded name, setpoint kind and parameter names of each setpoint command, looked up once
+per package (a servo stream sends 500 a second)."""
 
 _RT_LINE = re.compile(r"^\s*if\s+cmd\s*==\s*\d+(?:\s+or\s+cmd\s*==\s*\d+)+\s*:", re.MULTILINE)
 # ur_rtde 1.6.5 substitutes the offset after the trailing comment, i.e. at the start of the
@@ -134,23 +140,27 @@ class UrRtdeControlScript:
         if cmd_value is None:
             return True
         cmd = int(cmd_value)  # type: ignore[call-overload]
-        name = COMMAND_NAMES.get(cmd, f"cmd{cmd}")
         self._arrival_ns = arrival_ns
-        if cmd == FORCE_MODE:
-            self.services.on_force_mode(dict(values), arrival_ns)
-            return True
-        if cmd not in SETPOINT_COMMANDS:
-            if cmd not in (0, 99):
+        known = _SETPOINT_LAYOUTS.get(cmd)
+        if known is None:  # no setpoint command
+            name = COMMAND_NAMES.get(cmd, f"cmd{cmd}")
+            if cmd == FORCE_MODE:
+                self.services.on_force_mode(dict(values), arrival_ns)
+            elif cmd not in (0, 99):
                 self.sink.event("command", name)
             return True
+        name, kind, parameters = known
         regs = list(map(values.get, self._double_names))
         if None in regs[:6]:
             return True
         setpoint = tuple(map(float, regs[:6]))  # type: ignore[arg-type]
-        extra: dict[str, object] = {"setpoint": SETPOINT_KIND[cmd]}
-        for key, r in zip(PARAMETER_NAMES.get(cmd, ()), regs[6:], strict=False):
-            if r is not None:
-                extra[key] = float(r)  # type: ignore[arg-type]
+        extra: dict[str, object] = {"setpoint": kind}
+        given = regs[6 : 6 + len(parameters)]
+        if None in given:  # a recipe without some parameter: only those it carries
+            pairs = zip(parameters, given, strict=True)
+            extra.update((k, float(r)) for k, r in pairs if r is not None)  # type: ignore[arg-type]
+        else:  # the streaming case
+            extra.update(zip(parameters, map(float, given), strict=True))  # type: ignore[arg-type]
         self.sink.command(name, setpoint, arrival_ns, extra)
         finite = all(map(math.isfinite, setpoint))
         servo_time_s = float(extra.get("t", self.c.dt_s))  # type: ignore[arg-type]
