@@ -116,6 +116,7 @@ class UrRtdeControlScript:
         self.off = parse_register_offset(source)
         self._cmd_name = f"input_int_register_{self.off}"
         self.command_register = self._cmd_name
+        self._ready_name = f"output_int_register_{self.off}"
         """The input register that carries the command code (``input_int_register_0`` or 24)."""
         self._double_names = [f"input_double_register_{self.off + i}" for i in range(11)]
         self._executing = False
@@ -198,13 +199,13 @@ class UrRtdeControlScript:
             c.set_output_int(self.off + 2, self._async_op_id << 24)
             c.set_output_int(self.off, DONE)
             return True
-        cmd = c.input_int(self.off)
+        cmd = int(c.values[self._cmd_name])  # type: ignore[call-overload]  # c.input_int(off)
         if cmd in self.realtime:
             self._realtime(cmd)
-            c.set_output_int(self.off, READY)
+            c.values[self._ready_name] = READY  # c.set_output_int(off, READY), every tick
         elif cmd == 0:
             self._executing = False
-            c.set_output_int(self.off, READY)
+            c.values[self._ready_name] = READY
         elif not self._executing:
             self._executing = True
             if cmd == STOP_SCRIPT:
