@@ -213,6 +213,7 @@ def _ik_closed_form(
     return np.ascontiguousarray(q.T).reshape(lead + (6,))
 
 
+@np.errstate(invalid="ignore", divide="ignore")  # NaN columns: out of reach
 def ik_rows(
     robot: RobotModel,
     rotation: FloatArray,
@@ -237,21 +238,6 @@ def ik_rows(
     atan2 arguments normalised), for the joint rates' frame chain
     (:func:`planner.joint_rates.joint_rates_rows`); NaN columns where out of reach.
     """
-    with np.errstate(invalid="ignore", divide="ignore"):  # (NaN columns: out of reach)
-        return _ik_rows(robot, rotation, position_m, shoulder, wrist, elbow, slack, trig)
-
-
-def _ik_rows(
-    robot: RobotModel,
-    rotation: FloatArray,
-    position_m: FloatArray,
-    shoulder: ArrayLike,
-    wrist: ArrayLike,
-    elbow: ArrayLike,
-    slack: float = 1e-9,
-    trig: FloatArray | None = None,
-) -> FloatArray:
-    """:func:`ik_rows` inside its one ``np.errstate``."""
     r, p = rotation, position_m
     if robot.has_tcp:  # the flange: T inv(TCP), R_f = R Rc^T, p_f = p - R_f pc
         tcp = robot.tcp_in_flange

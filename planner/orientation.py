@@ -250,20 +250,29 @@ def matrix_rows(rotation: str, phi_rows: FloatArray) -> FloatArray:
     safe = np.where(small, 1.0, theta)
     a = np.where(small, 1.0 - t2 / 6.0, np.sin(safe) / safe)
     b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
+    return _rodrigues_rows(phi_rows, t2, a, b)
+
+
+def _rodrigues_rows(phi: FloatArray, t2: FloatArray, sinc: FloatArray, b: FloatArray) -> FloatArray:
+    """Rodrigues' ``R = (1 - b theta^2) I + sinc [phi]x + b phi phi^T`` entry by entry
+    (3, 3, M), from rotation vectors ``phi`` (3, M) rad, ``t2 = theta^2`` and the coefficients
+    ``sinc = sin(theta)/theta`` and ``b = (1 - cos(theta))/theta^2`` (M,) each."""
+    x, y, z = phi
     diag = 1.0 - b * t2
-    out = np.empty((3, 3) + x.shape)
+    rot = np.empty((3, 3) + x.shape)
     bx, by, bz = b * x, b * y, b * z
-    ax, ay, az = a * x, a * y, a * z
-    out[0, 0] = diag + bx * x
-    out[1, 1] = diag + by * y
-    out[2, 2] = diag + bz * z
-    out[0, 1] = bx * y - az
-    out[1, 0] = bx * y + az
-    out[0, 2] = bx * z + ay
-    out[2, 0] = bx * z - ay
-    out[1, 2] = by * z - ax
-    out[2, 1] = by * z + ax
-    return out
+    sx, sy, sz = sinc * x, sinc * y, sinc * z
+    rot[0, 0] = diag + bx * x
+    rot[1, 1] = diag + by * y
+    rot[2, 2] = diag + bz * z
+    bxy, bxz, byz = bx * y, bx * z, by * z
+    rot[0, 1] = bxy - sz
+    rot[1, 0] = bxy + sz
+    rot[0, 2] = bxz + sy
+    rot[2, 0] = bxz - sy
+    rot[1, 2] = byz - sx
+    rot[2, 1] = byz + sx
+    return rot
 
 
 def angular_rates_rows(
@@ -332,21 +341,7 @@ def pose_rows(
         b = np.where(small, 1.0 / 6.0 - t2 / 120.0, b)
         da_t = np.where(small, -1.0 / 12.0 + t2 / 180.0, da_t)
         db_t = np.where(small, -1.0 / 60.0 + t2 / 1260.0, db_t)
-    # Rodrigues: R = (1 - a theta^2) I + sinc [phi]x + a phi phi^T
-    diag = 1.0 - a * t2
-    rot = np.empty((3, 3) + x.shape)
-    ax, ay, az = a * x, a * y, a * z
-    sx, sy, sz = sinc * x, sinc * y, sinc * z
-    rot[0, 0] = diag + ax * x
-    rot[1, 1] = diag + ay * y
-    rot[2, 2] = diag + az * z
-    axy, axz, ayz = ax * y, ax * z, ay * z
-    rot[0, 1] = axy - sz
-    rot[1, 0] = axy + sz
-    rot[0, 2] = axz + sy
-    rot[2, 0] = axz - sy
-    rot[1, 2] = ayz - sx
-    rot[2, 1] = ayz + sx
+    rot = _rodrigues_rows(phi, t2, sinc, a)  # (the rate map's a is Rodrigues' b)
     # E v = v + a phi x v + b phi x (phi x v); E' phi' (see angular_rates_rows)
     rates = np.empty((3, 2) + x.shape)
     rates[:, 0], rates[:, 1] = phi_d, phi_dd
