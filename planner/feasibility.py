@@ -313,13 +313,7 @@ def span_velocity_peaks(
 ) -> tuple[FloatArray, FloatArray]:
     """Largest |p'| / limit (batch, 6) inside the cubic spans between breakpoints ``ub``
     (batch, B) with derivatives ``d1``, ``d2`` (batch, B, 6), and its parameter u."""
-    a, b = d2[:, :-1, :], d2[:, 1:, :]
-    crosses = (a * b) < 0.0
-    with np.errstate(all="ignore"):
-        frac = np.where(crosses, a / (a - b), 0.0)
-    span = (ub[:, 1:] - ub[:, :-1])[..., None]
-    peak = np.abs(d1[:, :-1, :] + 0.5 * frac * span * a) / limits.cartesian_velocity
-    peak = np.where(crosses, peak, 0.0)
+    peak, frac, span = _span_peaks(ub, d1, d2, limits)
     idx = np.argmax(peak, axis=-2)
     pk = np.take_along_axis(peak, idx[..., None, :], axis=-2)[..., 0, :]
     pk_u = (np.take_along_axis(ub[:, :-1, None] + frac * span, idx[..., None, :], axis=-2))[
@@ -333,14 +327,23 @@ def span_velocity_peak_max(
 ) -> FloatArray:
     """The largest ratio (batch, 6) of :func:`span_velocity_peaks`, without its parameter
     (the same floats; NaN where any is NaN)."""
+    out: FloatArray = np.max(_span_peaks(ub, d1, d2, limits)[0], axis=-2)
+    return out
+
+
+def _span_peaks(
+    ub: FloatArray, d1: FloatArray, d2: FloatArray, limits: Limits
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per span (batch, B-1, 6): the ratio |p'| / limit at the zero of p'' inside it (0 where
+    p'' does not change sign), the zero's fraction of the span, and the span's length in u
+    (batch, B-1, 1)."""
     a, b = d2[:, :-1, :], d2[:, 1:, :]
     crosses = (a * b) < 0.0
     with np.errstate(all="ignore"):
         frac = np.where(crosses, a / (a - b), 0.0)
     span = (ub[:, 1:] - ub[:, :-1])[..., None]
     peak = np.abs(d1[:, :-1, :] + 0.5 * frac * span * a) / limits.cartesian_velocity
-    out: FloatArray = np.max(np.where(crosses, peak, 0.0), axis=-2)
-    return out
+    return np.where(crosses, peak, 0.0), frac, span
 
 
 def _hull(problem: PathProblem, samples: PathSamples, limits: Limits, values, where, put) -> None:  # type: ignore[no-untyped-def]
