@@ -239,16 +239,49 @@ def kernel_stamps_supported() -> bool:
     return sys.platform.startswith("linux") and generic
 
 
-def kernel_arrival_ns(ancillary: list[tuple[int, int, bytes]]) -> int | None:
+MAX_CLOCK_BRACKET_NS = 20_000
+"""Widest pair of monotonic readings around a realtime reading that measures the clocks'
+offset, ns: a thread preempted between the readings (a loaded machine) would measure its own
+pause into the offset, and shift a receive time by as much (even before the previous one)."""
+CLOCK_BRACKET_TRIES = 4
+"""Measurements of the offset before the last good one is kept instead."""
+
+
+def realtime_offset_ns(previous_ns: int | None = None) -> int:
+    """``CLOCK_REALTIME - CLOCK_MONOTONIC`` now, ns: a realtime reading less the midpoint of
+    the monotonic readings just before and after it, taken again while the two are more than
+    :data:`MAX_CLOCK_BRACKET_NS` apart (the thread was preempted among them), up to
+    :data:`CLOCK_BRACKET_TRIES` times; then ``previous_ns`` (the last offset measured well)
+    is returned, or without one the narrowest measurement. Both clocks run at the same,
+    NTP-slewed, rate: the offset changes only when the realtime clock is stepped."""
+    best_width, best_ns = -1, 0
+    for _ in range(CLOCK_BRACKET_TRIES):
+        before = time.monotonic_ns()
+        real = time.time_ns()
+        after = time.monotonic_ns()
+        width = after - before
+        offset_ns = real - (before + after) // 2
+        if width <= MAX_CLOCK_BRACKET_NS:
+            return offset_ns
+        if best_width < 0 or width < best_width:
+            best_width, best_ns = width, offset_ns
+    return best_ns if previous_ns is None else previous_ns
+
+
+def kernel_arrival_ns(
+    ancillary: list[tuple[int, int, bytes]], offset_ns: int | None = None
+) -> int | None:
     """The kernel receive time of a read, on the monotonic clock (ns), from its ancillary
-    data, or None when it carries none. The kernel stamps ``CLOCK_REALTIME``; the offset to
-    the monotonic clock is taken now (both clocks run at the same, NTP-slewed, rate; a clock
-    step between arrival and read would shift one stamp, which is clamped to now)."""
+    data, or None when it carries none. The kernel stamps ``CLOCK_REALTIME``; ``offset_ns``
+    is the clocks' offset (:func:`realtime_offset_ns`, measured now when not given). A time
+    after now (a clock step between arrival and read) is clamped to now."""
     for level, kind, data in ancillary:
         if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
             sec, nsec = _TIMESPEC.unpack_from(data)
+            if offset_ns is None:
+                offset_ns = realtime_offset_ns()
             now_ns = time.monotonic_ns()
-            stamp_ns = sec * 1_000_000_000 + nsec - (time.time_ns() - now_ns)
+            stamp_ns = sec * 1_000_000_000 + nsec - offset_ns
             return stamp_ns if stamp_ns <= now_ns else now_ns
     return None
 
@@ -281,6 +314,11 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
         self.kernel_stamps = False
         """Reads carry the kernel's receive time (:data:`SO_TIMESTAMPNS`): the arrival time of
         an input package is when it reached the socket, not when the tick thread read it."""
+        self._clock_offset_ns: int | None = None
+        """The last :func:`realtime_offset_ns` (the kernel's times to the monotonic clock)."""
+        self._last_arrival_ns = 0
+        """The arrival time of the last read (monotonic ns): a read's bytes came after the
+        previous read's (one TCP stream), so no arrival time is earlier."""
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         with self.runtime.lock:
@@ -332,7 +370,8 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
         packages' arrival time is the kernel's receive time when the read carries one
         (:attr:`kernel_stamps`), else ``arrival_ns`` (monotonic ns, when the tick thread
         woke). Packages that waited together share the later time (the kernel merges
-        segments queued unread, and their stamps with them)."""
+        segments queued unread, and their stamps with them); no read's time is before the
+        previous read's."""
         reader = self._read_sock
         if self.read_fd < 0 or reader is None:
             return
@@ -345,7 +384,11 @@ class RtdeProtocol(DirectSender, asyncio.Protocol):
             data = None
         if data:
             if self.kernel_stamps:
-                arrival_ns = kernel_arrival_ns(ancillary) or arrival_ns
+                self._clock_offset_ns = offset = realtime_offset_ns(self._clock_offset_ns)
+                arrival_ns = kernel_arrival_ns(ancillary, offset) or arrival_ns
+            if arrival_ns < self._last_arrival_ns:  # a clock step: keep the stream's order
+                arrival_ns = self._last_arrival_ns
+            self._last_arrival_ns = arrival_ns
             self._data_received(data, arrival_ns)
             return
         self._stop_reading()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import socket
+import struct
 import threading
 import time
 from collections.abc import Mapping
@@ -147,3 +148,74 @@ def test_without_kernel_stamps_the_arrival_is_the_read_time(
     t = _stream_one_package(False, monkeypatch)
     assert t["kernel_stamps"] == 0
     assert t["arrival"] - t["sent"] >= 0.5 * HOLD_S * 1e9  # read after the slow tick
+
+
+PAUSE_S = 0.005
+"""A preemption of the tick thread between its clock readings, s."""
+
+
+def _realtime_stamp_now() -> tuple[list[tuple[int, int, bytes]], int]:
+    """Ancillary data of a read whose kernel receive time is now (``CLOCK_REALTIME``), and
+    now on the monotonic clock (ns)."""
+    now, now_monotonic = time.time_ns(), time.monotonic_ns()
+    stamp = struct.pack("@qq", now // 1_000_000_000, now % 1_000_000_000)
+    return [(socket.SOL_SOCKET, servers.SO_TIMESTAMPNS, stamp)], now_monotonic
+
+
+def test_a_thread_preempted_between_its_clock_readings_keeps_the_receive_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Preempted after the monotonic reading and before the realtime one, the thread would
+    take its pause for part of the clocks' offset, and date the package that much early."""
+    ancillary, received = _realtime_stamp_now()
+    real_time_ns = time.time_ns
+    pauses = [PAUSE_S]
+
+    def preempted_time_ns() -> int:
+        if pauses:
+            time.sleep(pauses.pop())
+        return real_time_ns()
+
+    monkeypatch.setattr(servers.time, "time_ns", preempted_time_ns)
+    arrival = kernel_arrival_ns(ancillary)
+    assert arrival is not None and not pauses  # the pause happened inside the measurement
+    assert abs(arrival - received) < 0.2 * PAUSE_S * 1e9  # not dated PAUSE_S early
+
+
+def test_an_offset_measured_only_while_preempted_keeps_the_last_good_one(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    good = servers.realtime_offset_ns()
+    real_time_ns = time.time_ns
+
+    def always_preempted() -> int:
+        time.sleep(0.001)
+        return real_time_ns()
+
+    monkeypatch.setattr(servers.time, "time_ns", always_preempted)
+    assert servers.realtime_offset_ns(good) == good
+    widest = servers.realtime_offset_ns()  # no good one to keep: the narrowest of the tries
+    assert abs(widest - good) < 0.01 * 1e9
+
+
+def test_no_read_is_dated_before_the_previous_read_of_its_connection(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """One TCP stream's bytes come in order: a clock step between two reads must not put the
+    second package before the first (compare orders a run's setpoints by arrival)."""
+    runtime = MockRuntime(CONTROLLERS["e-series"], MockJournal(NullRecorder()))
+    conn = servers.RtdeProtocol(runtime, 1)
+    ours, theirs = socket.socketpair()
+    with ours, theirs:
+        ours.setblocking(False)
+        conn._read_sock, conn.read_fd, conn.kernel_stamps = ours, ours.fileno(), True
+        conn.transport = object()  # type: ignore[assignment]
+        got: list[int] = []
+        monkeypatch.setattr(conn, "_data_received", lambda data, ns: got.append(ns))
+        stamps = iter([5_000_000, 3_000_000, 7_000_000])  # the second one after a step back
+        monkeypatch.setattr(servers, "kernel_arrival_ns", lambda anc, offset=None: next(stamps))
+        for _ in range(3):
+            theirs.sendall(b"x")
+            time.sleep(0.01)
+            conn.read_ready(time.monotonic_ns())
+    assert got == [5_000_000, 5_000_000, 7_000_000]
