@@ -136,7 +136,10 @@ def test_servo_stop_stop_script_and_watchdog(tmp_path: Path) -> None:
                 assert control.servoJ([q + s for q in q0], 0.5, 0.5, 0.002, 0.1, 300)
                 control.waitPeriod(t0)
             assert control.servoStop(2.0)
-            assert receive.getTargetQd() == [0.0] * 6  # at rest when servoStop returns
+            stopped_ns = time.monotonic_ns()  # CLOCK_MONOTONIC: the mock's recorded clock too
+            # the receive interface's thread may be a few packages behind (a loaded PC): the
+            # recording below tells the state at the return; here, it comes to rest
+            wait_for(lambda: receive.getTargetQd() == [0.0] * 6, TIMEOUT_UNIT_S, "rest")
             assert control.isProgramRunning()
             # watchdog: 10 Hz (100 ms), kept alive by servoJ packets, then silence
             assert control.setWatchdog(10.0)
@@ -162,6 +165,14 @@ def test_servo_stop_stop_script_and_watchdog(tmp_path: Path) -> None:
     assert len(events(record, "watchdog")) == 1
     stops = events(record, "program_stop")
     assert any("watchdog" in s for s in stops) and any("finished" in s for s in stops)
+    # servoStop returned with the arm at rest: the last tick before its return was still, and
+    # the arm was moving at the last servoJ before it (the stop decelerated a motion)
+    last_servo_ns = max(c.arrival_ns for c in read_commands(record)
+                        if c.command == "servoJ" and c.arrival_ns < stopped_ns)  # fmt: skip
+    states = [(m.monotonic_ns, m.message["target_qd_rad_s"])
+              for m in read_messages(record).on_topic("/robot/joint_states")]  # fmt: skip
+    assert [qd for ns, qd in states if ns <= stopped_ns][-1] == [0.0] * 6
+    assert any(any(qd) for ns, qd in states if last_servo_ns <= ns <= stopped_ns)
 
 
 def test_protective_stop_and_dashboard(tmp_path: Path) -> None:
