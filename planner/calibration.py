@@ -180,13 +180,6 @@ class ArmCalibration:
         packed = struct.pack(">24d", *self.dh().as_array().T.ravel())
         return f"{zlib.crc32(packed):08x}"
 
-    @property
-    def largest_deltas(self) -> tuple[float, float]:
-        """(largest |delta a| or |delta d|, m; largest |delta alpha| or |delta theta|, rad)."""
-        lengths = np.abs(np.array([self.delta_a_m, self.delta_d_m]))
-        angles = np.abs(np.array([self.delta_alpha_rad, self.delta_theta_rad]))
-        return float(lengths.max()), float(angles.max())
-
     def check_plausible(self, *, source: str = "") -> None:
         """Refuse deltas too large for a factory calibration of a nominal arm: the planner
         starts its IK on the nominal structure and refines it, which needs small deltas.

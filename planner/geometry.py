@@ -25,7 +25,6 @@ the half-diagonal of its cross-section as radius, an STL mesh the capsule of
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -70,17 +69,6 @@ class Obstacle:
     half: FloatArray
     mounting: bool = False
     source_shape: str = ""
-
-    @property
-    def bounding_radius_m(self) -> float:
-        """Radius of a sphere about :attr:`centre` holding the body (inf for a plane)."""
-        if self.shape == "plane":
-            return math.inf
-        if self.shape == "box":
-            return float(np.linalg.norm(self.half))
-        if self.shape == "cylinder":
-            return float(math.hypot(self.half[0], self.half[2]))
-        return float(self.half[0])
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON, metres (the sidecar's form; :func:`obstacle_from_json` reads it)."""

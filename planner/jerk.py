@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .joint_rates import cross_rows
-from .kinematics import cross3, frame_chain, jacobian_from_frames
+from .kinematics import frame_chain, jacobian_from_frames
 from .orientation import angular_rate_matrix, angular_rate_matrix_ddot, angular_rate_matrix_dot
 from .robot import RobotModel
 
@@ -31,11 +31,6 @@ FloatArray = NDArray[np.float64]
 
 def _mv(m: FloatArray, v: FloatArray) -> FloatArray:
     return np.einsum("...ij,...j->...i", m, v)
-
-
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``np.cross`` over a last axis of size 3, without its axis shuffling (hot path)."""
-    return cross3(a, b)
 
 
 def pose_twist_jet(

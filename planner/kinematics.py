@@ -70,11 +70,6 @@ def dh_transform(theta: ArrayLike, d: ArrayLike, a: ArrayLike, alpha: ArrayLike)
     return out
 
 
-def link_transforms(robot: RobotModel, q: ArrayLike) -> FloatArray:
-    """Per-joint DH transforms ``A_i(q_i)`` (with the joint-zero offsets), (..., 6, 4, 4)."""
-    return dh_transform(_joints(q) + robot.theta_offset, robot.d, robot.a, robot.alpha)
-
-
 def frame_chain(robot: RobotModel, q: ArrayLike) -> FloatArray:
     """Transforms of frames 0..6 in the base frame, shape (..., 7, 4, 4); frame 0 is identity.
 
