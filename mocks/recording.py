@@ -182,13 +182,16 @@ class MockJournal:
             if not self._closed:
                 raise
 
-    def event(self, kind: str, text: str) -> None:
-        """Something a user should be able to find in the recording (and the log)."""
+    def event(self, kind: str, text: str, *, at_ns: int | None = None) -> None:
+        """Something a user should be able to find in the recording (and the log), at monotonic
+        time ``at_ns`` (ns; default now: a program's effect applied in a control tick passes
+        the tick's controller time, as its commands have)."""
         self.counts[f"event:{kind}"] = self.counts.get(f"event:{kind}", 0) + 1
         level = event_level(kind)
         if kind not in QUIET_EVENT_KINDS:
             LOG.log(_LOG_LEVELS.get(level, logging.INFO), "%s: %s", kind, text)
-        self._record(self.recorder.record_event, time.monotonic_ns(), kind, text, level=level)
+        when_ns = time.monotonic_ns() if at_ns is None else at_ns
+        self._record(self.recorder.record_event, when_ns, kind, text, level=level)
         for listener in self.listeners:
             listener(kind, text)
 

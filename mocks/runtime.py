@@ -34,6 +34,7 @@ from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from drivers.wire.errors import RtdeProtocolError
 from drivers.wire.mcap_records import EventLevel, RecordingWriteError
@@ -50,6 +51,11 @@ from .recording import MockJournal, event_level
 from .rtde_connection import InputOwnership
 from .servers import DashboardProtocol, RtdeProtocol, ScriptProtocol
 from .urcontrol import UrRtdeControlScript, deliver_input, is_ur_rtde_control_script
+
+if TYPE_CHECKING:
+    from urscript.errors import ScriptError
+
+    from .script_host import ScriptProgram
 
 RTDE_PORT = 30004
 DASHBOARD_PORT = 29999
@@ -142,6 +148,8 @@ class MockRuntime:
         arrival_ns)`` (see :meth:`on_rtde_input`)."""
         self._ticking = False
         """The tick loop runs: input packages wait for the tick of their arrival."""
+        self._precompiled: tuple[str, tuple[str, ScriptProgram | ScriptError] | None] | None = None
+        """The program :meth:`precompile` compiled last, ``(source, what _compile gave)``."""
         self._input_budget = 2 * INPUT_EVENTS_PER_S
         self._input_budget_ns = time.monotonic_ns()
         self._inputs_not_journaled = 0
@@ -277,26 +285,54 @@ class MockRuntime:
         self.controller.program_name = name
         return True
 
-    def _run_with_interpreter(self, source: str, port: int) -> bool:
-        """Run a URScript program with :mod:`urscript`'s interpreter (False if unavailable).
+    def precompile(self, source: str) -> None:
+        """Parse and compile a program that has just arrived on a script port, before
+        :attr:`lock` is taken for :meth:`on_program` (the event loop's thread): compiling a
+        long program takes tens of milliseconds (a 1,000-line servoj program ~40-80 ms), and
+        the controller's loop runs on meanwhile, as it does while a controller compiles;
+        under the lock, the tick thread would stall and then catch up or skip ticks.
+        :meth:`_run_with_interpreter` takes the result (a program it is not given it compiles
+        itself, under the lock: a program the dashboard plays)."""
+        if self.program_runner != self._run_with_interpreter or is_ur_rtde_control_script(source):
+            self._precompiled = None
+            return
+        self._precompiled = (source, self._compile(source))
 
-        ``port`` 0: a program the dashboard loaded and played."""
+    def _compile(self, source: str) -> tuple[str, ScriptProgram | ScriptError] | None:
+        """``(name, program)`` of ``source`` compiled (one-line programs wrapped in a
+        function), ``(name, error)`` when the compiler refuses it, None without the
+        interpreter."""
         try:
+            from urscript.errors import ScriptError
+
             from .script_host import ScriptProgram
         except ImportError:
-            return False
+            return None
         first = source.lstrip().split("\n", 1)[0]
         if not first.startswith(("def ", "sec ")):  # a one-line program: wrap it
             source = f"def urtraj_line():\n  {source.strip()}\nend\n"
             first = "def urtraj_line():"
         name = first.split()[1].split("(")[0]
-        from urscript.errors import ScriptError
-
         program = ScriptProgram(self.controller, self.journal, source, name)
         try:  # refused before it starts, like the controller's compiler
             program.compile()
         except ScriptError as exc:
-            self.journal.event("script_error", f"{name}: {exc}")
+            return name, exc
+        return name, program
+
+    def _run_with_interpreter(self, source: str, port: int) -> bool:
+        """Run a URScript program with :mod:`urscript`'s interpreter (False if unavailable).
+
+        ``port`` 0: a program the dashboard loaded and played."""
+        prepared, self._precompiled = self._precompiled, None
+        compiled = prepared[1] if prepared is not None and prepared[0] == source else None
+        if compiled is None:
+            compiled = self._compile(source)
+        if compiled is None:
+            return False
+        name, program = compiled
+        if isinstance(program, Exception):  # the compiler's refusal
+            self.journal.event("script_error", f"{name}: {program}")
             return True
         self.script = None
         self.controller.start_program(name, program.step, program.cancel)

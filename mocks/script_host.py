@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -177,8 +176,15 @@ class ScriptProgram:
         c = self.c
         kind = op[0]
         if kind == "servoj":  # the program's servoj holds its target for exactly one tick
-            c.servo(op[1], c.dt_s, tolerate_undone_steps=True)
+            self._record(op[2])
+            if op[1] is None:
+                self.journal.event("rejected_setpoint", "servoj rejected: non-finite target",
+                                   at_ns=c.now_ns)  # fmt: skip
+            else:
+                c.servo(op[1], c.dt_s, tolerate_undone_steps=True)
         elif kind == "motion":  # built (and validated) by the interpreter thread
+            if op[2] is not None:
+                self._record(op[2])
             c.motion = op[1]
         elif kind == "stopj":
             c.motion = Stop(c.target_qd, op[1])
@@ -188,11 +194,20 @@ class ScriptProgram:
             c.set_watchdog(op[1], op[2], op[3])
         elif kind == "set_tcp":
             c.set_tcp(np.array(op[1], dtype=float))
-            self.journal.event("set_tcp", f"TCP {op[1]} (m, rad, flange frame)")
+            self.journal.event("set_tcp", f"TCP {op[1]} (m, rad, flange frame)", at_ns=c.now_ns)
         elif kind == "set_payload":
             c.values["payload"] = float(op[1])
             c.values["payload_cog"] = tuple(float(v) for v in op[2])
-            self.journal.event("set_payload", f"payload {op[1]} kg, cog {op[2]} m")
+            self.journal.event("set_payload", f"payload {op[1]} kg, cog {op[2]} m",
+                               at_ns=c.now_ns)  # fmt: skip
+
+    def _record(self, command: tuple[str, tuple[float, ...], dict[str, Any]]) -> None:
+        """Record a motion command ``(name, values, extra)`` of the program at the controller
+        time of the tick it takes effect in (:attr:`Controller.now_ns`, read in that tick): a
+        program runs in controller time, so a mock whose ticks ran late (a loaded PC) still
+        records one servoj per tick, a period apart, as the controller executes them."""
+        name, values, extra = command
+        self.journal.command(name, values, self.c.now_ns, extra, source="urscript")
 
     def compile(self) -> None:
         """Parse and compile the program before it starts, as the controller's compiler does:
@@ -269,12 +284,8 @@ class ScriptProgram:
         extra: dict[str, Any] = {"t": t, "lookahead_time": lookahead_time, "gain": gain}
         if self._source:
             extra[SETPOINT_SOURCE_KEY] = self._source
-        self.journal.command("servoj", tuple(q), time.monotonic_ns(), extra, source="urscript")
-        if not all(math.isfinite(x) for x in q):
-            self.journal.event("rejected_setpoint", "servoj rejected: non-finite target")
-            self._tick(("sync",))
-            return
-        self._tick(("servoj", np.array(q, dtype=float)))
+        target = np.array(q, dtype=float) if all(math.isfinite(x) for x in q) else None
+        self._tick(("servoj", target, ("servoj", tuple(q), extra)))  # None: refused in its tick
 
     def _blend_not_rounded(self, function: str, r: float) -> None:
         """A blend radius > 0: WARNING ``not_modelled`` (once per function and program), as the
@@ -287,47 +298,51 @@ class ScriptProgram:
                                "reported)")  # fmt: skip
 
     def movej(self, q: list[float], a: float, v: float, t: float, r: float) -> None:
-        self.journal.command("movej", tuple(q), time.monotonic_ns(), {"a": a, "v": v},
-                             source="urscript")  # fmt: skip
+        command = ("movej", tuple(q), {"a": a, "v": v})  # as given (t may override a and v)
         self._blend_not_rounded("movej", r)
         goal = np.array(q, dtype=float)
         if t > 0:  # UR: a given time overrides a and v; a triangular profile lasting t s
             distance = float(np.max(np.abs(goal - self.c.target_q)))
             if distance > 0:
                 v, a = 2 * distance / t, 4 * distance / t**2
-        self._start_move(lambda: JointMove(self.c.target_q, goal, v, a))
+        self._start_move(lambda: JointMove(self.c.target_q, goal, v, a), command)
 
     def movel(self, pose: list[float], a: float, v: float, t: float, r: float) -> None:
         extra = {"a": a, "v": v, "t": t, "r": r}
-        self.journal.command("movel", tuple(pose), time.monotonic_ns(), extra, source="urscript")
         self._blend_not_rounded("movel", r)
-        self._start_move(lambda: self._linear(pose, v, a, t))
+        self._start_move(lambda: self._linear(pose, v, a, t), ("movel", tuple(pose), extra))
 
     def movep(self, pose: list[float], a: float, v: float, r: float) -> None:
         extra = {"a": a, "v": v, "r": r}
-        self.journal.command("movep", tuple(pose), time.monotonic_ns(), extra, source="urscript")
         self._blend_not_rounded("movep", r)
-        self._start_move(lambda: self._linear(pose, v, a, 0.0))
+        self._start_move(lambda: self._linear(pose, v, a, 0.0), ("movep", tuple(pose), extra))
 
     def movec(
         self, pose_via: list[float], pose_to: list[float], a: float, v: float, r: float,
         mode: int,
     ) -> None:  # fmt: skip
         extra = {"a": a, "v": v, "r": r, "mode": mode, "via": list(pose_via)}
-        self.journal.command("movec", tuple(pose_to), time.monotonic_ns(), extra,
-                             source="urscript")  # fmt: skip
         self._blend_not_rounded("movec", r)
         c = self.c
         via, goal = np.array(pose_via, dtype=float), np.array(pose_to, dtype=float)
         self._start_move(lambda: CircularMove(tcp_pose_rotvec(c.robot, c.target_q), via, goal,
-                                              v * c.speed_fraction, a, mode,
-                                              c.ik_track))  # fmt: skip
+                                              v * c.speed_fraction, a, mode, c.ik_track),
+                         ("movec", tuple(pose_to), extra))  # fmt: skip
 
-    def _start_move(self, build: Callable[[], Motion]) -> None:
-        """Start the move ``build()`` makes from the current target (ValueError if invalid);
-        ``build`` is kept to restart the rest of the move if a pause interrupts it."""
-        self._move, self._rebuild = build(), build
-        self._tick(("motion", self._move))
+    def _start_move(
+        self, build: Callable[[], Motion], command: tuple[str, tuple[float, ...], dict[str, Any]]
+    ) -> None:
+        """Start the move ``build()`` makes from the current target, recording ``command``
+        (name, values, extra) in the tick it starts; ``build`` is kept to restart the rest of
+        the move if a pause interrupts it. A move that cannot be built is recorded at once
+        (the time of its cycle's tick) and raises ValueError."""
+        try:
+            move = build()
+        except ValueError:
+            self._record(command)
+            raise
+        self._move, self._rebuild = move, build
+        self._tick(("motion", self._move, command))
 
     def _linear(self, pose: list[float], v: float, a: float, t: float) -> LinearMove:
         """The straight tool move from the target pose (ValueError on bad ``v``/``a``)."""
@@ -355,7 +370,7 @@ class ScriptProgram:
             return False
         self._move = self._rebuild()
         self.journal.event("move_resumed", f"{self.name}: resuming an interrupted move")
-        self._queue(("motion", self._move))
+        self._queue(("motion", self._move, None))  # the same command: not recorded again
         return True
 
     def forward_kin(self, q: list[float]) -> list[float]:

@@ -69,6 +69,10 @@ class ServerHost(Protocol):
     def on_program(self, source: str, port: int) -> None:
         """A complete program arrived on script port ``port``."""
 
+    def precompile(self, source: str) -> None:
+        """Compile a program that arrived, before :attr:`lock` is taken for
+        :meth:`on_program` (the event loop's thread)."""
+
     def request_stop(self, reason: str) -> None:
         """Stop the mock (the dashboard's ``shutdown``)."""
 
@@ -571,8 +575,11 @@ class ScriptProtocol(asyncio.Protocol):
             self._deliver(self.framer.finish())
 
     def data_received(self, data: bytes) -> None:
-        with self.runtime.lock:
-            self._deliver(self.framer.feed(data))
+        for item in self.framer.feed(data):  # this connection's framer: this thread's alone
+            if not isinstance(item, ProgramRejected):  # compiled while the ticks go on
+                self.runtime.precompile(item)
+            with self.runtime.lock:
+                self._deliver([item])
 
     def _deliver(self, items: list[str | ProgramRejected]) -> None:
         for item in items:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drivers.wire.mcap_reader import read_messages
 from drivers.wire.mcap_writer import read_commands
 from planner.trajectory import Trajectory
 from tests.mockproc import play_to_end, running_mock
@@ -74,7 +75,19 @@ def test_mock_commands_exactly_the_planned_samples(
     assert np.max(np.abs(q - traj.q_rad)) <= 1e-9
     period = 1.0 / float(rate)
     assert all(c.extra["t"] == pytest.approx(period, abs=1e-12) for c in servo)
-    # one servoj per control tick: the mock runs the program in controller time
-    arrival = np.array([c.arrival_ns for c in servo], dtype=float) * 1e-9
-    assert np.median(np.diff(arrival)) == pytest.approx(period, rel=0.2)
-    assert (arrival[-1] - arrival[0]) == pytest.approx(traj.duration_s, rel=0.05)
+    # one servoj per control tick: the mock runs the program in controller time and stamps its
+    # commands with their ticks, whole periods apart; a longer gap is a tick the program lost
+    # (a cycle that ran late) or one the mock skipped (a stall past its catch-up bound)
+    period_ns = round(period * 1e9)
+    gaps = np.diff(np.array([c.arrival_ns for c in servo], dtype=np.int64))
+    assert np.all(gaps > 0) and np.all(gaps % period_ns == 0)
+    assert np.median(gaps) == period_ns
+    lost_ticks = int(np.sum(gaps // period_ns - 1))
+    assert lost_ticks <= _skipped_ticks(record) + 0.05 * len(servo)
+
+
+def _skipped_ticks(record: Path) -> int:
+    """Control ticks the mock skipped (its ``tick_overrun`` events: "skipped N control ticks")."""
+    texts = [m.message["message"] for m in read_messages(record).on_topic("/events")
+             if m.message["name"] == "tick_overrun"]  # fmt: skip
+    return sum(int(text.split()[1]) for text in texts)
