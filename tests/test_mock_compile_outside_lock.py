@@ -5,12 +5,12 @@ loop runs on meanwhile, so the mock compiles a program that arrives on a script 
 takes the runtime lock (:meth:`mocks.runtime.MockRuntime.precompile`): the tick thread is not
 held for the compile, and does not have to catch up or skip ticks afterwards.
 
-An in-process runtime on ephemeral loopback ports; the program is sent on a plain socket.
+An in-process runtime on ephemeral loopback ports (:func:`tests.inprocess.serve_runtime`); the
+program is sent on a plain socket.
 """
 
 from __future__ import annotations
 
-import asyncio
 import gc
 import socket
 import time
@@ -19,6 +19,7 @@ from mocks.recording import MockJournal, NullRecorder
 from mocks.runtime import MockRuntime, Ports
 from mocks.script_host import ScriptProgram
 from planner.controllers import CONTROLLERS
+from tests.inprocess import serve_runtime
 from tests.mockproc import TIMEOUT_UNIT_S
 
 LINES = 3000
@@ -60,21 +61,11 @@ def test_a_long_program_compiles_while_the_ticks_go_on() -> None:
                 time.sleep(0.005)
             window["received"] = time.monotonic_ns()
 
-    async def run() -> None:
-        await runtime.start("127.0.0.1", Ports(rtde=0, dashboard=0, script=(0,)))
-        port = runtime._servers[-1].sockets[0].getsockname()[1]
-        run_ticks = asyncio.ensure_future(runtime.run_ticks())
-        try:
-            await asyncio.wait_for(asyncio.to_thread(send, port), 8 * TIMEOUT_UNIT_S)
-        finally:
-            runtime.request_stop("test done")
-            await run_ticks
-            await runtime.close()
-
     gc.collect()  # the test process's heap (a whole suite's) must not pause the tick thread
     gc.disable()  # for a collection: that is no lock held, but would look like one
     try:
-        asyncio.run(run())
+        ports = Ports(rtde=0, dashboard=0, script=(0,))
+        serve_runtime(runtime, ports, lambda bound: send(bound[2]), 8 * TIMEOUT_UNIT_S)
     finally:
         gc.enable()
     assert compile_s > 0.05, compile_s  # a compile long enough to tell a held tick thread

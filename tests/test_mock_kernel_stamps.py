@@ -10,7 +10,6 @@ sent. Without kernel stamps (the fallback), the arrival is when the tick thread 
 
 from __future__ import annotations
 
-import asyncio
 import socket
 import struct
 import threading
@@ -34,6 +33,7 @@ from mocks.recording import MockJournal, NullRecorder
 from mocks.runtime import MockRuntime, Ports
 from mocks.servers import kernel_arrival_ns
 from planner.controllers import CONTROLLERS
+from tests.inprocess import serve_runtime
 from tests.mockproc import TIMEOUT_UNIT_S
 
 HOLD_S = 0.08
@@ -114,18 +114,8 @@ def _stream_one_package(kernel: bool, monkeypatch: pytest.MonkeyPatch) -> dict[s
             sock.sendall(package.pack())
             assert handled.wait(TIMEOUT_UNIT_S)
 
-    async def run() -> None:
-        await runtime.start("127.0.0.1", Ports(rtde=0, dashboard=0, script=()))
-        port = runtime._servers[0].sockets[0].getsockname()[1]
-        ticks = asyncio.ensure_future(runtime.run_ticks())
-        try:
-            await asyncio.wait_for(asyncio.to_thread(client, port), 4 * TIMEOUT_UNIT_S)
-        finally:
-            runtime.request_stop("test done")
-            await ticks
-            await runtime.close()
-
-    asyncio.run(run())
+    ports = Ports(rtde=0, dashboard=0, script=())
+    serve_runtime(runtime, ports, lambda bound: client(bound[0]), 4 * TIMEOUT_UNIT_S)
     assert len(arrived) == 1 and arrived[0][0] == {INPUT_NAMES[0]: 7, INPUT_NAMES[1]: 0.5}
     times["arrival"], times["handled"] = arrived[0][1], arrived[0][2]
     return times
