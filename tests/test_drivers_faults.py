@@ -146,3 +146,32 @@ def test_a_worker_crashed_by_a_cut_connection_is_reported_as_lost() -> None:
     crash = _exit_detail(-11, "", "stopj(2) sent, dashboard stop sent")
     assert "SIGSEGV" in crash and "lost" not in crash
     assert _exit_detail(3, "boom", "stopj(2) sent") == "the servoJ worker exited (3): boom"
+
+
+def test_a_crashed_worker_s_abort_event_names_the_reason_first(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The run recording's abort event starts with the reason ("dropped: ..."), as the
+    worker's own abort events do, also when the worker died without a report."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from drivers.record.run_recording import RunLog
+    from drivers.stream import servoj_stream
+    from drivers.stream.program_upload import UNREACHABLE
+    from drivers.stream.settings import StreamSettings
+
+    stop = f"{UNREACHABLE} for 1.0 s, then stopj(2) sent, dashboard stop sent"
+    monkeypatch.setattr(servoj_stream, "stop_robot", lambda host: stop)
+    traj = SimpleNamespace(q_rad=np.zeros((10, 6)), n_samples=10, sample_period_s=0.008)
+    log = RunLog(way="servoj", command_name="servoJ")
+    log.sent.append((1, 0, [0.0] * 6, {}))
+    sup = servoj_stream._Supervisor("127.0.0.9", SimpleNamespace(trajectory=traj), log,
+                                    StreamSettings())  # type: ignore[arg-type]  # fmt: skip
+    with pytest.raises(servoj_stream.StreamAborted) as raised:
+        sup.result(-11, "RTDEControlInterface: Robot is disconnected, reconnecting...")
+    assert raised.value.reason == "dropped"
+    aborts = [text for _, kind, text, _ in log.events if kind == "abort"]
+    assert len(aborts) == 1 and aborts[0].startswith("dropped: the servoJ worker was killed by")
+    assert "SIGSEGV" in aborts[0] and "lost" in aborts[0] and aborts[0].endswith(stop)

@@ -172,14 +172,16 @@ class _Supervisor:
         if out is None:
             tail = " ".join(stderr.strip().splitlines()[-3:])[-300:]
             stop = stop_robot(self.host)
-            self.log.event("abort", f"servoJ worker exited ({returncode}) without a report: "
-                           f"{tail}; {stop}", EventLevel.ERROR)  # fmt: skip
             if not self.log.sent:
+                self.log.event("abort", f"servoJ worker exited ({returncode}) without a report: "
+                               f"{tail}; {stop}", EventLevel.ERROR)  # fmt: skip
                 raise ServoConnectionError(
                     f"the servoJ worker exited ({returncode}) before streaming: {tail or '-'}"
                 )
-            raise self.aborted("dropped", _exit_detail(returncode, tail, stop),
-                               len(self.log.sent), stop)  # fmt: skip
+            # the reason first, as the worker's own abort event (and every other way's) has it
+            detail = _exit_detail(returncode, tail, stop)
+            self.log.event("abort", f"dropped: {detail}; {stop}", EventLevel.ERROR)
+            raise self.aborted("dropped", detail, len(self.log.sent), stop)
         if "sent" in out:
             return int(out["sent"])
         if "abort" in out:
