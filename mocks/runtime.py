@@ -6,9 +6,7 @@ e-Series) in a thread of its own. The thread waits for the next absolute monoton
 ``select()`` on the RTDE sockets (a microsecond timeout, where the event loop's timers wake up
 to 1 ms late); a tick that is late runs as soon as possible and the schedule catches up, so the
 controller time never drifts from the wall clock. An RTDE input package that arrives first is
-read by the same thread as it comes (:meth:`mocks.servers.RtdeProtocol.read_ready`) and taken
-by the first tick whose deadline is not before its arrival (a late tick replays the schedule
-with the packages that had arrived by its time: :meth:`MockRuntime.on_rtde_input`), and after
+read and handled by the same thread (:meth:`mocks.servers.RtdeProtocol.read_ready`), and after
 each tick it writes every started RTDE connection's due data package straight to its socket
 (:class:`mocks.servers.DirectSender`); the event loop accepts and closes connections and
 serves the dashboard, the script ports and Modbus.
@@ -143,11 +141,6 @@ class MockRuntime:
         self._script_roles = (self._ports.script, roles_of_ports(self._ports.script))
         """The script ports and their roles (:func:`roles_of_ports`), looked up every tick."""
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._pending_inputs: list[tuple[Mapping[str, object], int]] = []
-        """Input packages the tick thread read that no tick has taken yet, as ``(values,
-        arrival_ns)`` (see :meth:`on_rtde_input`)."""
-        self._ticking = False
-        """The tick loop runs: input packages wait for the tick of their arrival."""
         self._precompiled: tuple[str, tuple[str, ScriptProgram | ScriptError] | None] | None = None
         """The program :meth:`precompile` compiled last, ``(source, what _compile gave)``."""
         self._input_budget = 2 * INPUT_EVENTS_PER_S
@@ -182,38 +175,7 @@ class MockRuntime:
 
     # ------------------------------------------------------------------ inputs
     def on_rtde_input(self, values: Mapping[str, object], arrival_ns: int) -> None:
-        """A validated input package from any RTDE connection (under :attr:`lock`).
-
-        While the tick loop runs, the package is applied by the first control tick whose
-        deadline is not before ``arrival_ns`` (monotonic ns), as the controller samples its
-        inputs once a tick: a tick thread that fell behind replays its late ticks with the
-        packages that had arrived by each one's time, so a stall of the mock is not recorded
-        as the client's (a package applied to a tick before its arrival, the ones after it
-        overwritten, then holds). Otherwise it is applied at once.
-        """
-        if self._ticking:
-            self._pending_inputs.append((values, arrival_ns))
-            return
-        self._apply_input(values, arrival_ns)
-
-    def _apply_inputs_due(self, deadline_ns: int) -> None:
-        """Apply the pending input packages that arrived by ``deadline_ns`` (monotonic ns),
-        in the order of their arrival; the later ones wait (under :attr:`lock`)."""
-        pending = self._pending_inputs
-        if not pending:
-            return
-        due = [p for p in pending if p[1] <= deadline_ns]
-        if len(due) == len(pending):
-            self._pending_inputs = []
-        else:
-            self._pending_inputs = [p for p in pending if p[1] > deadline_ns]
-        if len(due) > 1:
-            due.sort(key=_arrival_of)  # stable: one connection's packages keep their order
-        for values, arrival_ns in due:
-            self._apply_input(values, arrival_ns)
-
-    def _apply_input(self, values: Mapping[str, object], arrival_ns: int) -> None:
-        """Journal (when no control-script command) and apply one input package."""
+        """A validated input package from any RTDE connection."""
         script = self.script
         if script is None or script.command_register not in values:
             self._journal_input(values, arrival_ns)
@@ -483,21 +445,9 @@ class MockRuntime:
         """The tick thread: wait for each absolute deadline (reading RTDE input meanwhile),
         then tick under :attr:`lock`. A thread behind its deadlines (a tick longer than the
         period) does not wait, but still reads the input that has arrived before each tick:
-        a late controller still takes every package (and watchdog kick) the clients sent,
-        each at the tick of its arrival time (:meth:`on_rtde_input`)."""
+        a late controller still takes every package (and watchdog kick) the clients sent."""
         period_ns = round(self.controller.dt_s * 1e9)
         deadline = time.monotonic_ns() + period_ns
-        with self.lock:
-            self._ticking = True
-        try:
-            self._run_schedule(halt, deadline, period_ns)
-        finally:  # a package read and not yet applied is applied now (and recorded)
-            with self.lock:
-                self._ticking = False
-                self._apply_inputs_due(_LAST_TIME_NS)
-
-    def _run_schedule(self, halt: threading.Event, deadline: int, period_ns: int) -> None:
-        """:meth:`_tick_loop`'s schedule from the first ``deadline`` (monotonic ns)."""
         waited = False
         while not halt.is_set():
             now = time.monotonic_ns()
@@ -513,7 +463,6 @@ class MockRuntime:
                     missed = (now - deadline) // period_ns
                     self.journal.event("tick_overrun", f"skipped {missed} control ticks")
                     deadline += missed * period_ns
-                self._apply_inputs_due(deadline)
                 self._tick_once(deadline, period_ns)
             deadline += period_ns
 
@@ -594,15 +543,6 @@ class MockRuntime:
             for fd in (self._wake_r, self._wake_w):
                 os.close(fd)
             self._wake_r = self._wake_w = -1
-
-
-_LAST_TIME_NS = 2**63 - 1
-"""Later than every monotonic time (ns): the deadline that takes every pending package."""
-
-
-def _arrival_of(pending: tuple[Mapping[str, object], int]) -> int:
-    """The arrival time (monotonic ns) of a pending input package."""
-    return pending[1]
 
 
 def _writes_inputs(conn: RtdeProtocol) -> bool:
