@@ -6,8 +6,10 @@ e-Series) in a thread of its own. The thread waits for the next absolute monoton
 ``select()`` on the RTDE sockets (a microsecond timeout, where the event loop's timers wake up
 to 1 ms late); a tick that is late runs as soon as possible and the schedule catches up, so the
 controller time never drifts from the wall clock. An RTDE input package that arrives first is
-read and handled by the same thread (:meth:`mocks.servers.RtdeProtocol.read_ready`), and after
-each tick it writes every started RTDE connection's due data package straight to its socket
+read by the same thread as it comes (:meth:`mocks.servers.RtdeProtocol.read_ready`) and taken
+by the tick before whose next deadline it arrived (:mod:`mocks.input_order`: a tick more than
+a period late takes only its own period's packages). After each tick the thread writes every
+started RTDE connection's due data package straight to its socket
 (:class:`mocks.servers.DirectSender`); the event loop accepts and closes connections and
 serves the dashboard, the script ports and Modbus.
 
@@ -15,8 +17,10 @@ Where the kernel reports receive times (Linux ``SO_TIMESTAMPNS``), an input pack
 time is the kernel's receive time (:attr:`mocks.servers.RtdeProtocol.kernel_stamps`), not the
 moment the tick thread woke: a package that comes while a tick runs keeps its own time.
 
-One lock (:attr:`MockRuntime.lock`) serializes the tick thread and the event loop's callbacks,
-so a tick sees every input package either entirely or not at all, as before.
+One lock (:attr:`MockRuntime.lock`, a :class:`mocks.input_order.ControllerLock`) serializes the
+tick thread and the event loop's callbacks, so a tick sees every input package either entirely
+or not at all; the event loop's actions (a program arriving, a dashboard command) come after
+the packages already read, which are applied first.
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from planner.robot import RobotModel
 
 from .controller import Controller
 from .dashboard import Dashboard
+from .input_order import ALWAYS_DUE_NS, ControllerLock, PendingInputs
 from .loopback import check_loopback
 from .primary_state import ScriptPortOutput, roles_of_ports
 from .recording import MockJournal, event_level
@@ -117,7 +122,9 @@ class MockRuntime:
         self.script: UrRtdeControlScript | None = None
         self.program_runner: Callable[[str, int], bool] | None = self._run_with_interpreter
         self.save_programs_dir: Path | None = None
-        self.lock = threading.RLock()
+        self.pending_inputs = PendingInputs(self._apply_input)
+        """Input packages read that no tick has taken yet (while the tick loop runs)."""
+        self.lock = ControllerLock(self._catch_up)
         """Serializes the tick thread and the event loop's callbacks (see the module doc)."""
         self._readers: dict[int, RtdeProtocol] = {}
         """RTDE connections the tick thread reads, by descriptor (replaced whole, never
@@ -175,7 +182,16 @@ class MockRuntime:
 
     # ------------------------------------------------------------------ inputs
     def on_rtde_input(self, values: Mapping[str, object], arrival_ns: int) -> None:
-        """A validated input package from any RTDE connection."""
+        """A validated input package from any RTDE connection (under :attr:`lock`).
+
+        It is applied at once, unless the tick thread is more than a period behind: then the
+        control tick before whose next deadline it arrived (``arrival_ns``, monotonic ns)
+        applies it (:class:`mocks.input_order.PendingInputs`).
+        """
+        self.pending_inputs.add(values, arrival_ns)
+
+    def _apply_input(self, values: Mapping[str, object], arrival_ns: int) -> None:
+        """Journal (when no control-script command) and apply one input package."""
         script = self.script
         if script is None or script.command_register not in values:
             self._journal_input(values, arrival_ns)
@@ -186,6 +202,7 @@ class MockRuntime:
         the script fails (runtime error) so that ur_rtde's waiting call returns False or raises
         instead of hanging until its timeout (ur_rtde 1.6.5 sends getForwardKinematics(q,
         tcp_offset) in a recipe too small for its 12 values)."""
+        self.pending_inputs.apply_all()  # the packages that came before it
         script = self.script
         if script is None or self.controller.program is None:
             return
@@ -445,26 +462,40 @@ class MockRuntime:
         """The tick thread: wait for each absolute deadline (reading RTDE input meanwhile),
         then tick under :attr:`lock`. A thread behind its deadlines (a tick longer than the
         period) does not wait, but still reads the input that has arrived before each tick:
-        a late controller still takes every package (and watchdog kick) the clients sent."""
+        a late controller still takes every package (and watchdog kick) the clients sent,
+        each by the tick of its period (:meth:`on_rtde_input`)."""
         period_ns = round(self.controller.dt_s * 1e9)
         deadline = time.monotonic_ns() + period_ns
-        waited = False
-        while not halt.is_set():
-            now = time.monotonic_ns()
-            if now < deadline:
-                self._wait_and_read((deadline - now) / 1e9)
-                waited = True
-                continue
-            if not waited:  # behind schedule: still take the input that has arrived, so a
-                self._wait_and_read(0.0)  # late tick never starves the clients (watchdog)
+        pending = self.pending_inputs
+        raw_lock = self.lock.raw  # this thread never catches up with itself
+        with self.lock:
+            self.lock.tick_thread = threading.get_ident()
+        try:
             waited = False
+            while not halt.is_set():
+                pending.due_before_ns = deadline + period_ns  # what the next tick takes
+                now = time.monotonic_ns()
+                if now < deadline:
+                    self._wait_and_read((deadline - now) / 1e9)
+                    waited = True
+                    continue
+                if not waited:  # behind schedule: still take the input that has arrived, so
+                    self._wait_and_read(0.0)  # a late tick never starves the clients (watchdog)
+                waited = False
+                with raw_lock:
+                    if now - deadline > MAX_CATCH_UP_TICKS * period_ns:
+                        missed = (now - deadline) // period_ns
+                        self.journal.event("tick_overrun", f"skipped {missed} control ticks")
+                        deadline += missed * period_ns
+                    if pending:  # what arrived before the next tick's deadline
+                        pending.apply_due(deadline + period_ns)
+                    self._tick_once(deadline, period_ns)
+                deadline += period_ns
+        finally:  # a package read and not yet taken is applied now (and recorded)
             with self.lock:
-                if now - deadline > MAX_CATCH_UP_TICKS * period_ns:
-                    missed = (now - deadline) // period_ns
-                    self.journal.event("tick_overrun", f"skipped {missed} control ticks")
-                    deadline += missed * period_ns
-                self._tick_once(deadline, period_ns)
-            deadline += period_ns
+                pending.due_before_ns = ALWAYS_DUE_NS
+                self.lock.tick_thread = None
+                pending.apply_all()
 
     def _wait_and_read(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` for RTDE input (or a wake-up) and handle what arrived.
@@ -491,20 +522,45 @@ class MockRuntime:
         except (OSError, ValueError):  # a descriptor closed meanwhile: the next set is new
             time.sleep(min(timeout_s, STALE_SET_PAUSE_S))  # never a busy loop
             return
-        if not ready:
-            return
-        arrival_ns = time.monotonic_ns()
-        with self.lock:
-            for fd in ready:
-                if fd == self._wake_r:
-                    try:
-                        os.read(self._wake_r, 4096)
-                    except BlockingIOError:
-                        pass
-                    continue
-                conn = readers.get(fd)
-                if conn is not None and conn.read_fd == fd:  # not closed (and reused) meanwhile
-                    conn.read_ready(arrival_ns)
+        if ready:
+            arrival_ns = time.monotonic_ns()
+            with self.lock.raw:  # the tick thread's: no catch-up (ControllerLock)
+                self._read(readers, ready, arrival_ns)
+
+    def _read(self, readers: dict[int, RtdeProtocol], ready: list[int], arrival_ns: int) -> None:
+        """Read the descriptors ``ready`` (under :attr:`lock`); ``arrival_ns`` (monotonic ns):
+        when they were found ready, the arrival time of a read the kernel does not date."""
+        for fd in ready:
+            if fd == self._wake_r:
+                try:
+                    os.read(self._wake_r, 4096)
+                except BlockingIOError:
+                    pass
+                continue
+            conn = readers.get(fd)
+            if conn is not None and conn.read_fd == fd:  # not closed (and reused) meanwhile
+                conn.read_ready(arrival_ns)
+
+    def _catch_up(self) -> None:
+        """Before an action of another thread than the tick thread (under :attr:`lock`): read
+        the RTDE input that has arrived and apply every package not yet taken, so that the
+        action comes after them (:class:`mocks.input_order.ControllerLock`)."""
+        readers = self._readers
+        if readers:
+            fds = list(readers)
+            try:
+                if max(fds) < SELECT_FD_LIMIT:
+                    ready = select.select(fds, [], [], 0.0)[0]
+                else:
+                    poller = select.poll()
+                    for fd in fds:
+                        poller.register(fd, select.POLLIN)
+                    ready = [fd for fd, _ in poller.poll(0)]
+            except (OSError, ValueError):  # a descriptor closed meanwhile
+                ready = []
+            if ready:
+                self._read(readers, ready, time.monotonic_ns())
+        self.pending_inputs.apply_all()
 
     def _tick_once(self, deadline_ns: int, period_ns: int) -> None:
         """One control tick at monotonic ``deadline_ns``: controller, journal, outputs."""

@@ -27,6 +27,7 @@ from drivers.wire.rtde_protocol import ControllerVersion
 
 from .controller import Controller
 from .dashboard import BANNER, Action, Dashboard
+from .input_order import ControllerLock
 from .recording import MockJournal
 from .rtde_connection import (
     ClientText,
@@ -52,9 +53,10 @@ class ServerHost(Protocol):
     controller: Controller
     journal: MockJournal
     dashboard: Dashboard
-    lock: threading.RLock
+    lock: ControllerLock
     """Held by whoever changes the controller or the connection sets: the tick thread for a
-    tick, the adapters below for each callback (the event loop's thread)."""
+    tick, the adapters below for each callback (the event loop's thread, which takes the
+    input that has arrived first: :mod:`mocks.input_order`)."""
     ownership: InputOwnership
     rtde_connections: set[RtdeProtocol]
     dashboard_connections: set[DashboardProtocol]

@@ -158,7 +158,9 @@ def test_movel_path_and_async_path_progress(tmp_path: Path) -> None:
         poses = [np.array([float(f"{v:.6g}") for v in start + d])
                  for d in ([0.03, 0.0, 0.0, 0, 0, 0], [0.03, 0.03, 0.02, 0, 0, 0])]  # fmt: skip
         assert control.moveL([p.tolist() + [0.25, 1.2, 0.01] for p in poses])
-        assert_same_pose(receive.getActualTCPPose(), poses[-1], 1e-9)
+        # the receive interface's latest package may be a tick or two older than the DONE
+        wait_for(lambda: pose_error(receive.getActualTCPPose(), poses[-1]) < 1e-9,
+                 TIMEOUT_UNIT_S, "actual_TCP_pose at the last waypoint")  # fmt: skip
         # asynchronous: returns at once, the progress register follows the waypoints
         assert control.moveJ([w + [1.0, 2.0, 0.0] for w in WAYPOINTS], True)
         wait_for(lambda: control.getAsyncOperationProgress() >= 0, TIMEOUT_UNIT_S, "progress")
