@@ -135,6 +135,10 @@ class MockJournal:
         self.recorder = recorder
         self._state_every = record_state_every_n_ticks
         self._ticks = 0
+        self.tick_thread: int | None = None
+        """The tick thread's ``threading.get_ident()`` while it runs."""
+        self.tick_time_ns: int | None = None
+        """The controller time (monotonic ns) of the control tick the tick thread runs now."""
         self.counts: dict[str, int] = {}
         self.listeners: list[Callable[[str, str], None]] = []
         """Called with ``(kind, text)`` for every event, on the reporting thread."""
@@ -184,13 +188,18 @@ class MockJournal:
 
     def event(self, kind: str, text: str, *, at_ns: int | None = None) -> None:
         """Something a user should be able to find in the recording (and the log), at monotonic
-        time ``at_ns`` (ns; default now: a program's effect applied in a control tick passes
-        the tick's controller time, as its commands have)."""
+        time ``at_ns`` (ns). By default: inside a control tick on the tick thread, the tick's
+        controller time (:attr:`tick_time_ns`, as the tick's state and holds have; the two
+        clocks differ while ticks run late), else now."""
         self.counts[f"event:{kind}"] = self.counts.get(f"event:{kind}", 0) + 1
         level = event_level(kind)
         if kind not in QUIET_EVENT_KINDS:
             LOG.log(_LOG_LEVELS.get(level, logging.INFO), "%s: %s", kind, text)
-        when_ns = time.monotonic_ns() if at_ns is None else at_ns
+        when_ns = at_ns
+        if when_ns is None:
+            tick_ns = self.tick_time_ns
+            in_tick = tick_ns is not None and threading.get_ident() == self.tick_thread
+            when_ns = tick_ns if in_tick else time.monotonic_ns()
         self._record(self.recorder.record_event, when_ns, kind, text, level=level)
         for listener in self.listeners:
             listener(kind, text)

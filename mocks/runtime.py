@@ -468,8 +468,9 @@ class MockRuntime:
         deadline = time.monotonic_ns() + period_ns
         pending = self.pending_inputs
         raw_lock = self.lock.raw  # this thread never catches up with itself
+        journal = self.journal
         with self.lock:
-            self.lock.tick_thread = threading.get_ident()
+            self.lock.tick_thread = journal.tick_thread = threading.get_ident()
         try:
             waited = False
             while not halt.is_set():
@@ -487,14 +488,18 @@ class MockRuntime:
                         missed = (now - deadline) // period_ns
                         self.journal.event("tick_overrun", f"skipped {missed} control ticks")
                         deadline += missed * period_ns
-                    if pending:  # what arrived before the next tick's deadline
-                        pending.apply_due(deadline + period_ns)
-                    self._tick_once(deadline, period_ns)
+                    journal.tick_time_ns = deadline  # the tick's events carry its time
+                    try:
+                        if pending:  # what arrived before the next tick's deadline
+                            pending.apply_due(deadline + period_ns)
+                        self._tick_once(deadline, period_ns)
+                    finally:
+                        journal.tick_time_ns = None
                 deadline += period_ns
         finally:  # a package read and not yet taken is applied now (and recorded)
             with self.lock:
                 pending.due_before_ns = ALWAYS_DUE_NS
-                self.lock.tick_thread = None
+                self.lock.tick_thread = journal.tick_thread = None
                 pending.apply_all()
 
     def _wait_and_read(self, timeout_s: float) -> None:

@@ -14,6 +14,7 @@ import time
 import pytest
 
 from mocks.controller import RuntimeState
+from mocks.errors import ProgramRuntimeError
 from mocks.recording import MockJournal, NullRecorder
 from mocks.runtime import MockRuntime
 from mocks.urcontrol import STOP_SCRIPT
@@ -190,3 +191,56 @@ def test_a_program_comes_after_the_packages_read_before_it() -> None:
     assert c.values[register] == 0
     assert c.program is not None and c.runtime_state == RuntimeState.PLAYING
     assert stops == ["Received stop script!"]  # the new script did not stop
+
+
+class EventTimes(NullRecorder):
+    """Records the events' times (monotonic ns)."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[str, int]] = []
+
+    def record_event(self, monotonic_ns: int, kind: str, text: str, **_: object) -> None:
+        self.events.append((kind, monotonic_ns))
+
+
+def test_the_events_of_a_late_tick_carry_its_controller_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A program that fails in a replayed tick: its runtime error and the program's stop are
+    dated at that tick's deadline, as the tick's state and holds are, not when the stalled
+    thread got to it (tens of ms later). Events of other threads keep the wall clock."""
+    recorder = EventTimes()
+    runtime = MockRuntime(CONTROLLERS["e-series"], MockJournal(recorder))
+    period_ns = round(CONTROLLERS["e-series"].control_period_s * 1e9)
+    deadlines: list[int] = []
+    journaled_at: list[int] = []
+    real_tick = runtime._tick_once
+
+    def tick(deadline_ns: int, period: int) -> None:
+        deadlines.append(deadline_ns)
+        real_tick(deadline_ns, period)
+        if len(deadlines) == 1:
+            time.sleep(STALL_S)
+
+    def step() -> bool:
+        if len(deadlines) == 3:
+            journaled_at.append(time.monotonic_ns())
+            raise ProgramRuntimeError("late", "runtime too much behind")
+        return True
+
+    runtime.controller.start_program("late", step)
+    monkeypatch.setattr(runtime, "_tick_once", tick)
+    halt = threading.Event()
+    thread = threading.Thread(target=runtime._tick_loop, args=(halt,), daemon=True)
+    thread.start()
+    time.sleep(STALL_S + 20 * period_ns / 1e9)
+    outside = time.monotonic_ns()
+    runtime.journal.event("dashboard", "from another thread")  # while the ticks go on
+    halt.set()
+    thread.join(1.0)
+    assert not thread.is_alive()
+    late = deadlines[2]
+    assert journaled_at[0] - late > STALL_S * 1e9 / 2  # the tick ran late
+    in_tick = [(k, t) for k, t in recorder.events if k in ("runtime_error", "program_stop")]
+    assert in_tick == [("runtime_error", late), ("program_stop", late)], recorder.events
+    assert [t for kind, t in recorder.events if kind == "dashboard"][0] >= outside
