@@ -46,6 +46,12 @@ EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, EXIT_RECORDING_FAILED = 0, 1, 2, 3
 TEST_DISK_BYTES_ENV = "URTRAJ_MOCK_TEST_DISK_BYTES"
 """Environment variable of the disk-full test facility (see the module docstring)."""
 DEFAULT_MODBUS_PORT = 502
+GIL_SWITCH_INTERVAL_S = 0.0005
+"""How long a thread of the mock process may keep the GIL while another waits for it (s;
+CPython's default is 5 ms). The tick thread waits that long behind the event loop's thread
+while it compiles a program that arrived on a script port: with a 3,000-line program, the
+longest gap between ticks was 16.4-17.8 ms at 5 ms and 5.4-6.0 ms at 0.5 ms (three runs of
+``benchmarks/mock_compile_ticks.py``)."""
 RESTART_OFFLINE_S = 1.0
 """How long the ports stay closed after SIGUSR1 (an emulated controller restart), seconds."""
 
@@ -370,6 +376,7 @@ def main(argv: list[str] | None = None) -> int:
     except MockError as exc:
         print(f"urtraj mock: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)  # the process is the mock's alone
     try:
         return asyncio.run(_serve(args, calibration, robot))
     except MockError as exc:

@@ -121,3 +121,15 @@ def test_sighup_cuts_clients_and_sigusr2_raises_a_protective_stop() -> None:
                 time.sleep(0.02)
             assert answer == b"Safetystatus: PROTECTIVE_STOP\n"
     assert "C204A3 Protective Stop: test trigger (SIGUSR2)" in mock.stderr_text()
+
+
+def test_the_mock_process_hands_the_gil_on_within_half_a_millisecond() -> None:
+    """The tick thread must not wait CPython's default 5 ms (2.5 e-Series periods) behind the
+    event loop's thread, e.g. while a long program compiles (benchmarks/mock_compile_ticks.py)."""
+    script = ("import sys; from mocks.cli import main; "
+              f"code = main(['--host', '{fresh_host()}', '--modbus-port', '0', '--duration-s', "
+              "'0.2']); print(sys.getswitchinterval(), code)")  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", script], cwd=REPO_ROOT, capture_output=True,
+                          text=True, timeout=2 * TIMEOUT_UNIT_S)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == "0.0005 0"
