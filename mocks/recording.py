@@ -44,6 +44,7 @@ EVENT_LEVELS: dict[str, EventLevel] = {
     "dropped_packet": EventLevel.WARNING,
     "slow_client": EventLevel.WARNING,
     "tick_overrun": EventLevel.WARNING,
+    "cycle_overrun": EventLevel.WARNING,  # a URScript cycle that lost its tick (mocks.script_host)
     "not_modelled": EventLevel.WARNING,  # accepted, recorded, but without a physical model
 }
 """Severity of each event kind on ``/events`` (``foxglove.Log`` level); any other kind

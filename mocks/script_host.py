@@ -55,6 +55,10 @@ from .recording import MockJournal
 INTERPRETER_WAIT_FRACTION = 0.4
 """Longest wait of a tick for the interpreter, as a fraction of the control period."""
 
+LOST_TICK_EVENT_INTERVAL_NS = 1_000_000_000
+"""Controller time between two ``cycle_overrun`` events of one program (each counts the ticks
+lost since the one before), so a loaded PC cannot flood the recording."""
+
 MAX_STEPS_PER_CYCLE = 10_000
 """Interpreter steps (loop iterations and function calls) one program cycle may take.
 
@@ -116,6 +120,9 @@ class ScriptProgram:
         self._source_register = declared_source_register(source)
         self._source = ""  # the declared source of the next servoj targets (interpreter thread)
         self._blends_reported: set[str] = set()
+        self._lost_ticks = 0  # ticks whose cycle did not reach its tick call in the wait
+        self._lost_journaled = 0  # of those, how many cycle_overrun events have counted
+        self._lost_journaled_ns: int | None = None  # controller time of the last such event
         self._thread = threading.Thread(target=self._run, name=f"urscript-{name}", daemon=True)
 
     # ---------------------------------------------------------------- tick thread side
@@ -147,10 +154,15 @@ class ScriptProgram:
             if not late and not self._finished:
                 self._tick_no += 1  # release the program's cycle for this tick ...
                 self._cv.notify_all()
-                self._cv.wait_for(  # ... and wait until it reaches its next tick call
+                reached = self._cv.wait_for(  # ... and wait until it reaches its next tick call
                     lambda: self._request is not None or self._finished,
                     timeout=INTERPRETER_WAIT_FRACTION * self.control_period_s,
                 )
+                if not reached:
+                    self._lost_ticks += 1
+                    self._journal_lost_ticks(final=False)
+            elif self._finished:
+                self._journal_lost_ticks(final=True)
             queued, self._queued = self._queued, []
             request, self._request = self._request, None
             if self._error is not None:
@@ -171,6 +183,30 @@ class ScriptProgram:
         with self._cv:
             self._cancelled = True
             self._cv.notify_all()
+        self._journal_lost_ticks(final=True)
+
+    def _journal_lost_ticks(self, *, final: bool) -> None:
+        """Journal the ticks lost since the last ``cycle_overrun`` event (WARNING): the first at
+        once, then at most one event per :data:`LOST_TICK_EVENT_INTERVAL_NS` of controller
+        time, and what is left when the program ends (``final``). A lost tick is the mock's
+        interpreter running late (a loaded PC), which the recording must not leave as the
+        program's own missing servoj."""
+        new = self._lost_ticks - self._lost_journaled
+        if not new:
+            return
+        now_ns = self.c.now_ns
+        last = self._lost_journaled_ns
+        if not final and last is not None and now_ns - last < LOST_TICK_EVENT_INTERVAL_NS:
+            return
+        self._lost_journaled, self._lost_journaled_ns = self._lost_ticks, now_ns
+        wait_ms = INTERPRETER_WAIT_FRACTION * self.control_period_s * 1e3
+        self.journal.event(
+            "cycle_overrun",
+            f"{self.name}: {new} program cycle(s) did not reach their next tick call within "
+            f"{wait_ms:.3g} ms of their tick and lost it, as on a controller: the mock's "
+            f"interpreter ran late (a loaded PC), not the program ({self._lost_ticks} in all)",
+            at_ns=now_ns,
+        )
 
     def _apply(self, op: Op) -> None:
         c = self.c

@@ -521,3 +521,33 @@ def test_a_recorder_that_runs_out_of_room_cuts_back_to_its_last_flush(tmp_path: 
     recording = read_messages(tmp_path / "full.mcap", ["/events"])
     assert not recording.complete
     assert [m.message["message"] for m in recording.messages] == [f"event {i}" for i in range(10)]
+
+
+def test_a_program_cycle_that_loses_its_tick_is_journaled(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A cycle that has not reached its next tick call within the tick's wait loses the tick
+    (as on a controller). That is the mock's interpreter running late, so it is journaled
+    (WARNING ``cycle_overrun``): at once, then at most once a second of controller time with
+    the count since, and the rest when the program ends. Here no cycle is waited for."""
+    from mocks import script_host
+
+    monkeypatch.setattr(script_host, "INTERPRETER_WAIT_FRACTION", 0.0)
+    journal = MockJournal(NullRecorder())
+    overruns: list[str] = []
+    journal.listeners.append(lambda kind, text: overruns.append(text) if kind == "cycle_overrun"
+                             else None)  # fmt: skip
+    controller = Controller(CONTROLLERS["cb3"], Sink())
+    source = "def spin():\n  while True:\n    sync()\n  end\nend\n"
+    program = ScriptProgram(controller, journal, source, "spin")
+    controller.start_program("spin", program.step, program.cancel)
+    program.start()
+    try:
+        _tick(controller, 300)  # 2.4 s of controller time
+        assert overruns and overruns[0].startswith("spin: 1 program cycle(s) did not reach")
+    finally:
+        controller.stop_program("test over", decelerate=False)
+    assert program.join(TIMEOUT_UNIT_S)
+    counts = [int(text.split(": ", 1)[1].split()[0]) for text in overruns]
+    total = int(overruns[-1].rsplit("(", 1)[1].split()[0])
+    assert sum(counts) == total == program._lost_ticks > 10, overruns
+    assert 2 <= len(overruns) <= 2.4 / 1.0 + 2, overruns
+    assert journal.counts["event:cycle_overrun"] == len(overruns)
