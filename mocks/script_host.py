@@ -188,9 +188,9 @@ class ScriptProgram:
     def _journal_lost_ticks(self, *, final: bool) -> None:
         """Journal the ticks lost since the last ``cycle_overrun`` event (WARNING): the first at
         once, then at most one event per :data:`LOST_TICK_EVENT_INTERVAL_NS` of controller
-        time, and what is left when the program ends (``final``). A lost tick is the mock's
-        interpreter running late (a loaded PC), which the recording must not leave as the
-        program's own missing servoj."""
+        time, and what is left when the program ends (``final``). A lost tick is often the
+        mock's interpreter running late (a loaded PC), which the recording must not leave
+        unexplained, as if the program had skipped a servoj."""
         new = self._lost_ticks - self._lost_journaled
         if not new:
             return
@@ -203,8 +203,9 @@ class ScriptProgram:
         self.journal.event(
             "cycle_overrun",
             f"{self.name}: {new} program cycle(s) did not reach their next tick call within "
-            f"{wait_ms:.3g} ms of their tick and lost it, as on a controller: the mock's "
-            f"interpreter ran late (a loaded PC), not the program ({self._lost_ticks} in all)",
+            f"{wait_ms:.3g} ms of their tick and lost it, as on a controller; the mock's "
+            "interpreter is slower than a controller's and later on a loaded PC, so this may "
+            f"be the mock's lateness rather than the program's ({self._lost_ticks} in all)",
             at_ns=now_ns,
         )
 
