@@ -15,7 +15,6 @@ its start (the ticks keep controller time: a late tick is followed by quick ones
 from __future__ import annotations
 
 import argparse
-import asyncio
 import gc
 import socket
 import sys
@@ -28,6 +27,7 @@ if __package__ in (None, "") and str(Path(__file__).resolve().parents[1]) not in
 from mocks.recording import MockJournal, NullRecorder
 from mocks.runtime import MockRuntime, Ports
 from planner.controllers import CONTROLLERS
+from tests.inprocess import serve_runtime
 
 CLIENT_TIMEOUT_S = 20.0
 
@@ -65,18 +65,8 @@ def tick_gaps_ms(source: str) -> tuple[float, list[float]]:
                 time.sleep(0.002)
             window["started"] = time.monotonic_ns()
 
-    async def serve() -> None:
-        await runtime.start("127.0.0.1", Ports(rtde=0, dashboard=0, script=(0,)))
-        port = runtime._servers[2].sockets[0].getsockname()[1]
-        ticking = asyncio.ensure_future(runtime.run_ticks())
-        try:
-            await asyncio.wait_for(asyncio.to_thread(send, port), 2 * CLIENT_TIMEOUT_S)
-        finally:
-            runtime.request_stop("benchmark done")
-            await ticking
-            await runtime.close()
-
-    asyncio.run(serve())
+    ports = Ports(rtde=0, dashboard=0, script=(0,))
+    serve_runtime(runtime, ports, lambda bound: send(bound[2]), 2 * CLIENT_TIMEOUT_S)
     during = [t for t in ticks if window["sent"] <= t <= window["started"]]
     gaps = [(b - a) / 1e6 for a, b in zip(during, during[1:], strict=False)]
     return (window["started"] - window["sent"]) / 1e6, gaps

@@ -505,25 +505,15 @@ class MockRuntime:
     def _wait_and_read(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` for RTDE input (or a wake-up) and handle what arrived.
 
-        ``select`` takes its timeout in microseconds (``poll`` and ``epoll`` in whole
-        milliseconds), so the wait ends on the tick's deadline; beyond ``FD_SETSIZE``
-        descriptors ``poll`` waits the whole milliseconds and ``time.sleep`` the rest.
+        The wait ends on the tick's deadline: ``select`` takes its timeout in microseconds
+        (``poll`` and ``epoll`` in whole milliseconds; see :func:`_readable`).
         """
         readers, wake, fds, top = self._wait_set
         if wake != self._wake_r:  # the pipe was closed meanwhile (shutdown)
             fds = [self._wake_r, *readers]
             top = max(fds)
         try:
-            if top < SELECT_FD_LIMIT:
-                ready = select.select(fds, [], [], timeout_s)[0]
-            else:
-                poller = select.poll()
-                for fd in fds:
-                    poller.register(fd, select.POLLIN)
-                whole_ms = int(timeout_s * 1e3)
-                ready = [fd for fd, _ in poller.poll(whole_ms)] if whole_ms else []
-                if not ready:
-                    time.sleep(max(0.0, timeout_s - whole_ms / 1e3))
+            ready = _readable(fds, top, timeout_s)
         except (OSError, ValueError):  # a descriptor closed meanwhile: the next set is new
             time.sleep(min(timeout_s, STALE_SET_PAUSE_S))  # never a busy loop
             return
@@ -554,13 +544,7 @@ class MockRuntime:
         if readers:
             fds = list(readers)
             try:
-                if max(fds) < SELECT_FD_LIMIT:
-                    ready = select.select(fds, [], [], 0.0)[0]
-                else:
-                    poller = select.poll()
-                    for fd in fds:
-                        poller.register(fd, select.POLLIN)
-                    ready = [fd for fd, _ in poller.poll(0)]
+                ready = _readable(fds, max(fds), 0.0)
             except (OSError, ValueError):  # a descriptor closed meanwhile
                 ready = []
             if ready:
@@ -604,6 +588,25 @@ class MockRuntime:
             for fd in (self._wake_r, self._wake_w):
                 os.close(fd)
             self._wake_r = self._wake_w = -1
+
+
+def _readable(fds: list[int], top: int, timeout_s: float) -> list[int]:
+    """The descriptors of ``fds`` (the largest is ``top``) readable within ``timeout_s`` s.
+
+    ``select`` takes its timeout in microseconds; beyond ``FD_SETSIZE`` descriptors ``poll``
+    waits the whole milliseconds and ``time.sleep`` the rest. Raises ``OSError`` or
+    ``ValueError`` when a descriptor was closed meanwhile.
+    """
+    if top < SELECT_FD_LIMIT:
+        return select.select(fds, [], [], timeout_s)[0]
+    poller = select.poll()
+    for fd in fds:
+        poller.register(fd, select.POLLIN)
+    whole_ms = int(timeout_s * 1e3)
+    ready = [fd for fd, _ in poller.poll(whole_ms)] if whole_ms or not timeout_s else []
+    if not ready and timeout_s:
+        time.sleep(max(0.0, timeout_s - whole_ms / 1e3))
+    return ready
 
 
 def _writes_inputs(conn: RtdeProtocol) -> bool:

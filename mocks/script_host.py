@@ -161,8 +161,6 @@ class ScriptProgram:
                 if not reached:
                     self._lost_ticks += 1
                     self._journal_lost_ticks(final=False)
-            elif self._finished:
-                self._journal_lost_ticks(final=True)
             queued, self._queued = self._queued, []
             request, self._request = self._request, None
             if self._error is not None:
